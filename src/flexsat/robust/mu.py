@@ -10,15 +10,26 @@ commute with the structure (G nonzero on real blocks only) satisfy the linear ma
     M^H D M + j (G M - M^H G) - beta^2 D <= 0.
 
 The optimal beta^2 is the minimum over (D, G) of the largest generalised eigenvalue of the pencil
-(M^H D M + j (G M - M^H G), D), a quasi-convex problem. It is started from Osborne balancing and
-solved by the method of centres (Boyd and El Ghaoui 1993): for a level lambda above the optimum,
-Newton's method finds the analytic centre of {lambda D - A(D, G) > 0, D > 0, trace D = n}, and
-the level is lowered towards the bound reached there; each centring starts from the secant
-through the last two centres where that point is feasible. Where a gap to the lower bound is left
-the problem is solved again in recentred coordinates (M balanced by the current D^1/2 after every
-level), which reaches optimal scalings far from I. Every operation works on the whole stack at
-once; converged entries leave the active set. Repeated scalars get full Hermitian D and G blocks,
-or diagonal ones with ``scalings="diagonal"`` (valid, faster, possibly larger).
+(M^H D M + j (G M - M^H G), D), a quasi-convex problem. Two solvers share the work:
+
+- Where every scaling is diagonal (full blocks, scalars, and repeated scalars with
+  ``scalings="diagonal"``) and some block is complex, Newton's method on the bound itself
+  (:mod:`flexsat.robust.newton`): from Osborne balancing on every eighth matrix of the stack,
+  interpolated along it for the rest; at a kink (the top two eigenvalues meet) sequential
+  quadratic programming keeps them together. Both converge quadratically. An entry is finished
+  when the perturbation read off the optimum's eigenvector meets the bound (then the bound is
+  mu), or when weak duality proves the bound optimal within ``tol`` (then a lower bound comes
+  from the power iteration below, started at that perturbation).
+- Everything else goes to the method of centres (Boyd and El Ghaoui 1993): for a level lambda
+  above the optimum, Newton's method finds the analytic centre of
+  {lambda D - A(D, G) > 0, D > 0, trace D = n}, and the level is lowered towards the bound
+  reached there; each centring starts from the secant through the last two centres where that
+  point is feasible. Where a gap to the lower bound is left the problem is solved again in
+  recentred coordinates (M balanced by the current D^1/2 after every level), which reaches
+  optimal scalings far from I. Repeated scalars get full Hermitian D and G blocks here, or
+  diagonal ones with ``scalings="diagonal"`` (valid, faster, possibly larger).
+
+Every operation works on the whole stack at once; finished entries leave the active set.
 
 Lower bound: the power iteration of Packard and Doyle (complex blocks) and Young and Doyle
 (mixed), whose fixed points are the stationarity conditions of max rho_R(Q M) over unit
@@ -34,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsat.robust.blocks import BlockStructure, block_structure
+from flexsat.robust.newton import dual_bound, minimise_bound, minimise_kink, top_pair
 
 __all__ = ["MuBounds", "mu"]
 
@@ -47,6 +59,15 @@ _CENTRING = 0.1
 _STALL_ITERATIONS = 5
 # relative gap above which the upper bound is solved again with recentred coordinates
 _RECENTRE_GAP = 1e-2
+# Newton's method on the bound: step limit
+_NEWTON_MAX_STEPS = 24
+# every _COARSE-th matrix of a stack is solved first to start the rest
+_COARSE = 8
+_COARSE_STEPS = 12
+# relative separation of the top two eigenvalues below which the optimum is taken for a kink,
+# and the SQP steps there
+_KINK = 1e-2
+_KINK_STEPS = 10
 # |G parameters|^2 below this keeps the feasible set bounded when G -> infinity would help.
 _G_RADIUS2 = 1e8
 
@@ -137,13 +158,86 @@ def mu(
         raise ValueError(f"matrices contain NaN or infinity (first at index {tuple(bad)})")
     batch = M.shape[:-2]
     Mp = structure.pad(M.astype(complex)).reshape(-1, structure.size, structure.size)
-    scale = np.linalg.norm(Mp, ord=2, axis=(-2, -1))
+    # the Frobenius norm bounds sigma_max: the scaled matrices have sigma_max <= 1
+    scale = np.sqrt(np.sum(np.abs(Mp) ** 2, axis=(-2, -1)))
     live = scale > 0
     Ms = np.zeros_like(Mp)
     Ms[live] = Mp[live] / scale[live, None, None]
 
     basis = _ScalingBasis(structure, full_hermitian=scalings == "full")
-    d0 = _osborne(Ms, structure)
+    S = Ms.shape[0]
+    upper = np.zeros(S)
+    lower = np.zeros(S)
+    delta = np.zeros_like(Ms)
+    D = np.zeros_like(Ms)
+    G = np.zeros_like(Ms)
+    D[~live] = np.eye(structure.size)
+    rest = np.flatnonzero(live)
+    if rest.size and _newton_applies(basis):
+        # Newton's method on the bound itself: where it certifies the gap (or at least reaches
+        # the optimum) the entries are finished, the rest go to the method of centres
+        *parts, x, certified, trusted = _newton_stage(Ms[rest], basis, tol)
+        for full, part in zip((upper, lower, delta, D, G), parts, strict=True):
+            full[rest] = part
+        gap_left = ~certified
+        optimal = gap_left & trusted
+        if np.any(optimal):
+            # the upper bound is optimal: the lower bound improves by power iteration from
+            # the perturbation's vector at the optimum
+            more = rest[optimal]
+            Pd, Pg = _slot_patterns(basis)
+            n_d = len(Pd)
+            start = _pair_combination(Ms[more], Pd, Pg, x[optimal, :n_d], x[optimal, n_d:])
+            d_more = _osborne(Ms[more], structure)
+            low, low_delta, _ = _lower_bound(Ms[more], structure, d_more, 1, start=start)
+            gain = low > lower[more]
+            lower[more[gain]], delta[more[gain]] = low[gain], low_delta[gain]
+        rest = rest[gap_left & ~trusted]
+    if rest.size:
+        # the method of centres, from its own starts; Newton's bounds stay where better
+        before = [X[rest].copy() for X in (upper, lower, delta, D, G)]
+        d0 = _osborne(Ms[rest], structure)
+        parts = _bounds_by_centres(Ms[rest], basis, d0, tol, max_iterations)
+        for full, part in zip((upper, lower, delta, D, G), parts, strict=True):
+            full[rest] = part
+        kept = (before[0] < upper[rest]) & (before[0] > 0)
+        for full, part in zip((upper, D, G), (before[0], before[3], before[4]), strict=True):
+            full[rest[kept]] = part[kept]
+        kept = before[1] > lower[rest]
+        lower[rest[kept]], delta[rest[kept]] = before[1][kept], before[2][kept]
+    upper = np.where(live, upper * scale, 0.0)
+    lower = np.minimum(np.where(live, lower * scale, 0.0), upper)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        delta = np.where(live[:, None, None], delta / np.where(live, scale, 1.0)[:, None, None], 0)
+    delta = np.where((lower > 0)[:, None, None], delta, 0)
+    # The scalings were found for M / scale: D is scale-free, G scales with M.
+    G = G * np.where(live, scale, 0.0)[:, None, None]
+    N = structure.size
+    return MuBounds(
+        upper=upper.reshape(batch),
+        lower=lower.reshape(batch),
+        D=D.reshape(*batch, N, N),
+        G=G.reshape(*batch, N, N),
+        perturbation=structure.unpad_perturbation(delta).reshape(
+            *batch, structure.n_in, structure.n_out
+        ),
+        structure=structure,
+    )
+
+
+def _bounds_by_centres(
+    Ms: np.ndarray,
+    basis: _ScalingBasis,
+    d0: np.ndarray,
+    tol: float,
+    max_iterations: int,
+) -> tuple[np.ndarray, ...]:
+    """Upper bound by the method of centres, lower bound by power iteration, for Ms (S, N, N)
+    with sigma_max <= 1 and Osborne scalings d0 (S, m). Returns upper, lower, delta, D, G."""
+    structure = basis.structure
+    # this method is tuned for sigma_max(M) = 1 exactly
+    sigma = np.linalg.norm(Ms, ord=2, axis=(-2, -1))
+    Ms = Ms / sigma[:, None, None]
     lower, delta, d1 = _lower_bound(Ms, structure, d0, restarts=2)
     ones = np.ones_like(d0)
     upper, D, G = _upper_bound(Ms, basis, (ones, d0, d1), lower, tol, max_iterations)
@@ -169,24 +263,14 @@ def mu(
         better = more > lower[retry]
         lower[retry[better]] = more[better]
         delta[retry[better]] = more_delta[better]
-    upper = np.where(live, upper * scale, 0.0)
-    lower = np.minimum(np.where(live, lower * scale, 0.0), upper)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        delta = np.where(live[:, None, None], delta / np.where(live, scale, 1.0)[:, None, None], 0)
-    delta = np.where((lower > 0)[:, None, None], delta, 0)
-    # The scalings were found for M / scale: D is scale-free, G scales with M.
-    G = G * np.where(live, scale, 0.0)[:, None, None]
-    N = structure.size
-    return MuBounds(
-        upper=upper.reshape(batch),
-        lower=lower.reshape(batch),
-        D=D.reshape(*batch, N, N),
-        G=G.reshape(*batch, N, N),
-        perturbation=structure.unpad_perturbation(delta).reshape(
-            *batch, structure.n_in, structure.n_out
-        ),
-        structure=structure,
-    )
+    # the bound is what its certificate proves: lambda_max of the pencil at the returned D, G
+    MH = np.conj(np.swapaxes(Ms, -1, -2))
+    proved = _max_generalised_eigenvalue(_hermitian(MH @ D @ Ms + 1j * (G @ Ms - MH @ G)), D)
+    upper = np.maximum(upper, np.sqrt(np.maximum(proved, 0.0)))
+    lower = np.minimum(lower, upper)
+    # back to the caller's scale: D is scale-free, G scales with M
+    factor = sigma[:, None, None]
+    return upper * sigma, lower * sigma, delta / factor, D, G * factor
 
 
 # ---------------------------------------------------------------------------------------------
@@ -577,6 +661,261 @@ def _predict_centre(
 
 
 # ---------------------------------------------------------------------------------------------
+# Upper bound where the optimum is smooth: Newton's method on the bound itself
+
+
+def _newton_applies(basis: _ScalingBasis) -> bool:
+    """True when every D and G scaling is diagonal and some block is complex.
+
+    Then the bound is a function of a few positive diagonal weights and real G entries, and a
+    perturbation that meets a smooth optimum can be read off its eigenvector (with no complex
+    block there is no complex part to close the loop with).
+    """
+    N = basis.structure.size
+    off = ~np.eye(N, dtype=bool)
+    diagonal = not np.any(basis.D[:, off]) and not np.any(basis.G[:, off])
+    return diagonal and any(b.kind != "real" for b in basis.structure.blocks)
+
+
+def _slot_patterns(basis: _ScalingBasis) -> tuple[np.ndarray, np.ndarray]:
+    """0/1 slot patterns (n_d, N) and (n_g, N) of diagonal D and G parameters."""
+    return np.real(np.einsum("kii->ki", basis.D)), np.real(np.einsum("kii->ki", basis.G))
+
+
+def _warm_start(M: np.ndarray, basis: _ScalingBasis, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Starts (d, g) for Newton's method: Osborne balancing, or the solution on every
+    ``_COARSE``-th matrix interpolated along the stack.
+
+    A stack is usually a frequency response, whose optimal scalings vary smoothly from one
+    matrix to the next: solving a coarse subset from the balancing start and interpolating
+    (log d, g) along the stack gives the rest a start a step or two from their optimum.
+    Where the stack is not ordered so, the start is merely worse and Newton's method, which
+    converges from anywhere, takes more steps.
+    """
+    S = M.shape[0]
+    n_d = basis.n_d
+    if S < 4 * _COARSE:
+        x0 = basis.start(_osborne(M, basis.structure))
+        return x0[:, :n_d], x0[:, n_d:]
+    coarse = np.unique(np.r_[np.arange(0, S, _COARSE), S - 1])
+    x0 = basis.start(_osborne(M[coarse], basis.structure))
+    Pd, Pg = _slot_patterns(basis)
+    first = minimise_bound(M[coarse], Pd, Pg, x0[:, :n_d], x0[:, n_d:], tol, _COARSE_STEPS, _KINK)
+    y = np.concatenate([np.log(first.d), first.g], axis=1)
+    where = np.arange(S)
+    full = np.stack([np.interp(where, coarse, y[:, k]) for k in range(y.shape[1])], axis=1)
+    return np.exp(full[:, :n_d]), full[:, n_d:]
+
+
+def _newton_stage(M: np.ndarray, basis: _ScalingBasis, tol: float) -> tuple[np.ndarray, ...]:
+    """Bounds by Newton's method on the bound, for M (S, N, N) with sigma_max <= 1.
+
+    Newton's method on lambda_max where the optimum is smooth, sequential quadratic
+    programming on the top pair where it is a kink (:mod:`flexsat.robust.newton`). The lower
+    bound is the perturbation read off the top eigenvector (at a kink, off the best
+    combination of the top two). Returns upper, lower, delta, D, G, x (the basis parameters),
+    whether the gap is within ``tol`` and whether the upper bound is certified optimal within
+    ``tol`` by the dual bound; rows with neither need the method of centres.
+    """
+    S, N, _ = M.shape
+    structure = basis.structure
+    Pd, Pg = _slot_patterns(basis)
+    n_d = len(Pd)
+    decrement = 0.1 * tol**2
+    d, g = _warm_start(M, basis, decrement)
+    first = minimise_bound(M, Pd, Pg, d, g, decrement, _NEWTON_MAX_STEPS, _KINK)
+    bound, d, g = first.bound, first.d, first.g
+    upper = np.sqrt(bound)
+    lower, delta = _meet(M, structure, first.vector, upper)
+    trusted = np.zeros(S, dtype=bool)
+    hard = np.flatnonzero(upper - lower > tol * upper)
+    if hard.size and N >= 2:
+        kink = minimise_kink(M[hard], Pd, Pg, d[hard], g[hard], 1e-9, _KINK_STEPS)
+        better = kink.bound < bound[hard]
+        take = hard[better]
+        bound[take], d[take], g[take] = kink.bound[better], kink.d[better], kink.g[better]
+        # where keeping the top pair together did not help, the optimum is smooth after all,
+        # with nearly equal top eigenvalues: Newton's method goes on without the kink test
+        smooth = hard[~better]
+        if smooth.size:
+            more = minimise_bound(
+                M[smooth], Pd, Pg, d[smooth], g[smooth], decrement, _NEWTON_MAX_STEPS, 1e-6
+            )
+            gain = more.bound < bound[smooth]
+            take = smooth[gain]
+            bound[take], d[take], g[take] = more.bound[gain], more.d[gain], more.g[gain]
+        upper[hard] = np.sqrt(bound[hard])
+        # the perturbations of the top eigenvector and of the best pair combination
+        _, vectors, _ = top_pair(M[hard], d[hard], g[hard], Pd, Pg)
+        for v in (vectors[:, :, 1], _pair_combination(M[hard], Pd, Pg, d[hard], g[hard])):
+            met, met_delta = _meet(M[hard], structure, v, upper[hard])
+            gain = met > lower[hard]
+            lower[hard[gain]] = met[gain]
+            delta[hard[gain]] = met_delta[gain]
+        # where a gap is left, duality tells whether the upper bound is optimal
+        hard = hard[upper[hard] - lower[hard] > tol * upper[hard]]
+        gamma = dual_bound(M[hard], Pd, Pg, d[hard], g[hard])
+        trusted[hard] = gamma >= (1 - tol) ** 2 * bound[hard]
+    x = np.concatenate([d, g], axis=1)
+    x *= (N / (d @ basis.trace[:n_d]))[:, None]
+    D, G = basis.matrices(x)
+    return upper, lower, delta, D, G, x, upper - lower <= tol * upper, trusted
+
+
+def _pair_combination(
+    M: np.ndarray, Pd: np.ndarray, Pg: np.ndarray, d: np.ndarray, g: np.ndarray
+) -> np.ndarray:
+    """At a double top eigenvalue, the combination of its two eigenvectors nearest stationarity.
+
+    Where the optimum is a kink, the top two eigenvalues of the pencil meet and neither
+    eigenvector is stationary; optimality means that some y y^H on their span (y of unit
+    length, y y^H = (I + n . sigma) / 2 for a unit Bloch vector n) makes every derivative
+    y^H B_k y vanish, B_k[p, q] = v_p^H (dA/dx_k - lambda dD/dx_k) v_q. Each condition is
+    affine in n; the unit n of least squares solves the secular equation of the
+    sphere-constrained problem. Returns v = y1 v1 + y2 v2, shape (S, N).
+    """
+    top2, Vg, _ = top_pair(M, d, g, Pd, Pg)
+    Ag = np.einsum("sij,sjp->sip", M, Vg)
+    level = top2[:, -1]
+    on_d = np.conj(Ag)[:, :, :, None] * Ag[:, :, None, :] - level[:, None, None, None] * (
+        np.conj(Vg)[:, :, :, None] * Vg[:, :, None, :]
+    )
+    cross = np.conj(Vg)[:, :, :, None] * Ag[:, :, None, :]
+    on_g = 1j * (cross - np.conj(np.swapaxes(cross, 2, 3)))
+    B = np.concatenate(
+        [np.einsum("ki,sipq->skpq", Pd, on_d), np.einsum("ki,sipq->skpq", Pg, on_g)], axis=1
+    )
+    c = 0.5 * np.real(B[:, :, 0, 0] + B[:, :, 1, 1])
+    b = np.stack(
+        [
+            np.real(B[:, :, 0, 1]),
+            -np.imag(B[:, :, 0, 1]),
+            0.5 * np.real(B[:, :, 0, 0] - B[:, :, 1, 1]),
+        ],
+        axis=2,
+    )  # (S, K, 3)
+    # min |c + b n|^2 over |n| = 1: n = -(H + t I)^-1 b^T c with t > -h_min and |n(t)| = 1
+    h, U = np.linalg.eigh(np.swapaxes(b, 1, 2) @ b)
+    r = np.einsum("sji,sj->si", U, np.einsum("skj,sk->sj", b, c))
+    floor = -h[:, 0] + 1e-12 * (np.abs(h[:, -1]) + _TINY)
+    t = np.maximum(-h[:, 0] + np.abs(r[:, 0]), floor)  # |n(t)| <= 1 from here on
+    with np.errstate(all="ignore"):
+        for _ in range(30):
+            q = r / (h + t[:, None])
+            norm = np.maximum(np.sqrt(np.sum(q**2, axis=1)), _TINY)
+            slope = np.sum(q**2 / (h + t[:, None]), axis=1) / norm**3
+            # Newton on 1 / |n(t)| - 1, nearly linear in t
+            t = np.maximum(t - (1.0 / norm - 1.0) / slope, floor)
+        n = -np.einsum("sij,sj->si", U, r / (h + t[:, None]))
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), _TINY)
+    # where the secular equation broke down (a degenerate case), the top eigenvector itself
+    n = np.where(np.all(np.isfinite(n), axis=1, keepdims=True), n, [0.0, 0.0, -1.0])
+    theta = np.arccos(np.clip(n[:, 2], -1.0, 1.0))
+    phi = np.arctan2(n[:, 1], n[:, 0])
+    # column 0 is the second eigenvector, column 1 the top one (ascending order)
+    first = np.cos(theta / 2)[:, None] * Vg[:, :, 0]
+    return first + (np.exp(1j * phi) * np.sin(theta / 2))[:, None] * Vg[:, :, 1]
+
+
+def _meet(
+    M: np.ndarray, structure: BlockStructure, v: np.ndarray, beta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The lower bound of the perturbation read off the bound's top eigenvector v (S, N).
+
+    At the optimum, with a = M v, stationarity in D gives |a_i| = beta |v_i| on every block
+    whose scaling is interior, and |a_i| >= beta |v_i| where it has gone to zero (the block
+    does not limit the bound); stationarity in G makes a_i^H v_i real on real blocks. So Delta
+    with Delta a = v block by block, of norm 1 / beta, makes I - M Delta singular. Built from
+    an approximate v, Delta is made exact: the real blocks are fixed at their least-squares
+    values (at most 1 / beta) and the complex ones close the remaining loop as Q_c / mu, mu
+    the eigenvalue of that loop nearest beta (inverse iteration from a). Returns the exact
+    lower bound 1 / sigma_max(Delta) (0 where the loop does not close) and Delta (S, N, N).
+    """
+    with np.errstate(all="ignore"):
+        return _meet_exact(M, structure, np.where(np.isfinite(v), v, 0.0), beta)
+
+
+def _meet_exact(
+    M: np.ndarray, structure: BlockStructure, v: np.ndarray, beta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The body of :func:`_meet` (rows that break down give 0)."""
+    S, N, _ = M.shape
+    a = np.einsum("sij,sj->si", M, v)
+    usable = np.isfinite(beta) & (beta > 0)
+    safe_beta = np.where(usable, beta, 1.0)
+    # Q: beta times the block-wise least-squares solution of Q_i a_i = v_i, norms at most 1
+    Q = np.zeros((S, N, N), complex)
+    norms = []
+    for blk in structure.blocks:
+        sl = blk.slots
+        aa = np.maximum(np.sum(np.abs(a[:, sl]) ** 2, axis=1), _TINY)
+        av = np.sum(np.conj(a[:, sl]) * v[:, sl], axis=1) * safe_beta / aa
+        if blk.kind == "full":
+            outer = v[:, sl, None] * np.conj(a[:, None, sl])
+            Qb = outer * (safe_beta / aa)[:, None, None]
+            size = np.linalg.norm(v[:, sl], axis=1) * np.sqrt(aa) * safe_beta / aa
+        else:
+            value = np.real(av) if blk.kind == "real" else av
+            size = np.abs(value)
+            value = np.where(size > 1, value / np.maximum(size, _TINY), value)
+            Qb = value[:, None, None] * np.eye(blk.size)
+        norms.append(np.minimum(size, 1.0))
+        Q[:, sl, sl] = Qb if blk.kind != "full" else Qb / np.maximum(size, 1.0)[:, None, None]
+    norms = np.array(norms).T  # (S, m)
+    owner_real = np.concatenate([np.full(b.size, b.kind == "real") for b in structure.blocks])
+    block_real = np.array([b.kind == "real" for b in structure.blocks])
+    r, c = np.flatnonzero(owner_real), np.flatnonzero(~owner_real)
+    Qc = Q[:, c[:, None], c[None, :]]
+    if r.size:
+        Dr = Q[:, r[:, None], r[None, :]] / safe_beta[:, None, None]
+        F = np.eye(r.size) - M[:, r[:, None], r[None, :]] @ Dr
+        closable = np.abs(np.linalg.det(F)) > 1e-10
+        F[~closable] = np.eye(r.size)
+        loop = M[:, c[:, None], c[None, :]] + M[:, c[:, None], r[None, :]] @ Dr @ np.linalg.solve(
+            F, M[:, r[:, None], c[None, :]]
+        )
+    else:
+        loop, closable = M, np.ones(S, dtype=bool)
+    mu_c, ok = _eigenvalue_near(loop @ Qc, a[:, c], safe_beta)
+    ok &= closable & (np.abs(mu_c) > 0)
+    safe_mu = np.where(ok, mu_c, 1.0)
+    delta = np.zeros((S, N, N), complex)
+    delta[:, c[:, None], c[None, :]] = Qc / safe_mu[:, None, None]
+    # sigma_max(Delta): the largest block norm (real blocks / beta, complex ones / |mu|)
+    size = np.where(block_real, norms / safe_beta[:, None], norms / np.abs(safe_mu)[:, None])
+    if r.size:
+        delta[:, r[:, None], r[None, :]] = Dr
+    largest = np.max(size, axis=1)
+    ok &= usable & np.isfinite(largest) & (largest > 0) & np.all(np.isfinite(delta), axis=(1, 2))
+    delta[~ok] = 0
+    return np.where(ok, 1.0 / np.maximum(largest, _TINY), 0.0), delta
+
+
+def _eigenvalue_near(
+    L: np.ndarray, z: np.ndarray, shift: np.ndarray, iterations: int = 3
+) -> tuple[np.ndarray, np.ndarray]:
+    """The eigenvalue of L (S, n, n) nearest ``shift`` (S,), by inverse iteration from z (S, n).
+
+    Returns the eigenvalue (S,) and where it converged (residual below 1e-10 of its modulus).
+    """
+    n = L.shape[-1]
+    z = z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), _TINY)
+    shifted = L - (shift * (1 + 1e-9))[:, None, None] * np.eye(n)
+    try:
+        for _ in range(iterations):
+            z = np.linalg.solve(shifted, z[:, :, None])[:, :, 0]
+            z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), _TINY)
+    except np.linalg.LinAlgError:  # an exactly singular shift: the eigenvalue is the shift
+        ev = np.linalg.eigvals(L)
+        near = ev[np.arange(len(ev)), np.argmin(np.abs(ev - shift[:, None]), axis=1)]
+        return near, np.isfinite(near)
+    Lz = np.einsum("sij,sj->si", L, z)
+    value = np.sum(np.conj(z) * Lz, axis=1)
+    residual = np.linalg.norm(Lz - value[:, None] * z, axis=1)
+    return value, np.isfinite(value) & (residual <= 1e-10 * np.abs(value))
+
+
+# ---------------------------------------------------------------------------------------------
 # Lower bound: power iteration
 
 
@@ -598,24 +937,35 @@ class _Slots:
 
 
 def _lower_bound(
-    M: np.ndarray, structure: BlockStructure, d: np.ndarray, restarts: int, seed: int = 0
+    M: np.ndarray,
+    structure: BlockStructure,
+    d: np.ndarray,
+    restarts: int,
+    seed: int = 0,
+    start: np.ndarray | None = None,
+    iterations: int = 80,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Power-iteration lower bound, its perturbation, and the block scalings d (S, m) of the
     iteration's fixed point (a starting point for the upper bound), for M (S, N, N).
 
-    The iteration runs from ``restarts`` starting vectors at once (the leading right singular
-    vector, then random ones) and the best exact bound is kept.
+    The iteration runs from ``restarts`` starting vectors at once (``start`` (S, N) when given,
+    else the leading right singular vector, then random ones) and the best exact bound is kept.
     """
     S, N, _ = M.shape
     # Balancing by the (commuting) Osborne scalings speeds the iteration up and changes nothing.
     ds = _Slots(structure).spread(d)
     Mb = ds[:, :, None] * M / ds[:, None, :]
-    _, _, Vh = np.linalg.svd(Mb)
+    if start is None:
+        start = np.conj(np.linalg.svd(Mb)[2][:, 0, :])
+    else:
+        start = ds * start
     rng = np.random.default_rng(seed)
-    starts = [np.conj(Vh[:, 0, :])]
+    starts = [start]
     starts += [rng.normal(size=(S, N)) + 1j * rng.normal(size=(S, N)) for _ in range(restarts - 1)]
     b0 = np.concatenate(starts) + 0.01 * (rng.random((restarts * S, N)) - 0.5)
-    lower, delta, d_fixed = _power_iteration(np.tile(Mb, (restarts, 1, 1)), structure, b0)
+    lower, delta, d_fixed = _power_iteration(
+        np.tile(Mb, (restarts, 1, 1)), structure, b0, iterations
+    )
     pick = np.argmax(lower.reshape(restarts, S), axis=0) * S + np.arange(S)
     return lower[pick], delta[pick], d_fixed[pick] * d
 
