@@ -42,6 +42,8 @@ _G_LIMIT = 1e6
 _ARMIJO = 0.1
 # the damping is multiplied by this after a step is kept
 _RELAX = 0.25
+# the first damping of a rejected step, relative to the largest curvature
+_DAMP_START = 1e-4
 
 
 @dataclass(frozen=True)
@@ -292,7 +294,7 @@ def minimise_bound(
             curv[ok], W[ok] = _curvatures(c), w
             Wg[ok] = np.einsum("sji,sj->si", w, grad[ok])
         # a kept step relaxes the damping, a rejected one raises it (towards steepest descent)
-        nu = np.where(ok, _RELAX * nu, np.maximum(10 * nu, 1e-4 * np.max(curv, axis=1)))
+        nu = np.where(ok, _RELAX * nu, np.maximum(10 * nu, _DAMP_START * np.max(curv, axis=1)))
     return NewtonResult(
         bound=np.where(np.isfinite(out_bound), out_bound, np.inf),
         d=out_d,
