@@ -45,7 +45,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsat.robust.blocks import BlockStructure, block_structure
-from flexsat.robust.newton import dual_bound, minimise_bound, minimise_kink, top_pair
+from flexsat.robust.newton import (
+    dual_bound,
+    minimise_bound,
+    minimise_kink,
+    pair_combination,
+    top_pair,
+)
 
 __all__ = ["MuBounds", "mu"]
 
@@ -176,7 +182,7 @@ def mu(
     if rest.size and _newton_applies(basis):
         # Newton's method on the bound itself: where it certifies the gap (or at least reaches
         # the optimum) the entries are finished, the rest go to the method of centres
-        *parts, x, certified, trusted = _newton_stage(Ms[rest], basis, tol)
+        *parts, start, certified, trusted = _newton_stage(Ms[rest], basis, tol)
         for full, part in zip((upper, lower, delta, D, G), parts, strict=True):
             full[rest] = part
         gap_left = ~certified
@@ -185,11 +191,8 @@ def mu(
             # the upper bound is optimal: the lower bound improves by power iteration from
             # the perturbation's vector at the optimum
             more = rest[optimal]
-            Pd, Pg = _slot_patterns(basis)
-            n_d = len(Pd)
-            start = _pair_combination(Ms[more], Pd, Pg, x[optimal, :n_d], x[optimal, n_d:])
             d_more = _osborne(Ms[more], structure)
-            low, low_delta, _ = _lower_bound(Ms[more], structure, d_more, 1, start=start)
+            low, low_delta, _ = _lower_bound(Ms[more], structure, d_more, 1, start=start[optimal])
             gain = low > lower[more]
             lower[more[gain]], delta[more[gain]] = low[gain], low_delta[gain]
         rest = rest[gap_left & ~trusted]
@@ -713,9 +716,10 @@ def _newton_stage(M: np.ndarray, basis: _ScalingBasis, tol: float) -> tuple[np.n
     Newton's method on lambda_max where the optimum is smooth, sequential quadratic
     programming on the top pair where it is a kink (:mod:`flexsat.robust.newton`). The lower
     bound is the perturbation read off the top eigenvector (at a kink, off the best
-    combination of the top two). Returns upper, lower, delta, D, G, x (the basis parameters),
-    whether the gap is within ``tol`` and whether the upper bound is certified optimal within
-    ``tol`` by the dual bound; rows with neither need the method of centres.
+    combination of the top two). Returns upper, lower, delta, D, G, that vector (S, N) (a start
+    for the power iteration), whether the gap is within ``tol`` and whether the upper bound is
+    certified optimal within ``tol`` by the dual bound; rows with neither need the method of
+    centres.
     """
     S, N, _ = M.shape
     structure = basis.structure
@@ -727,6 +731,7 @@ def _newton_stage(M: np.ndarray, basis: _ScalingBasis, tol: float) -> tuple[np.n
     bound, d, g = first.bound, first.d, first.g
     upper = np.sqrt(bound)
     lower, delta = _meet(M, structure, first.vector, upper)
+    start = first.vector.copy()
     trusted = np.zeros(S, dtype=bool)
     hard = np.flatnonzero(upper - lower > tol * upper)
     if hard.size and N >= 2:
@@ -747,7 +752,9 @@ def _newton_stage(M: np.ndarray, basis: _ScalingBasis, tol: float) -> tuple[np.n
         upper[hard] = np.sqrt(bound[hard])
         # the perturbations of the top eigenvector and of the best pair combination
         _, vectors, _ = top_pair(M[hard], d[hard], g[hard], Pd, Pg)
-        for v in (vectors[:, :, 1], _pair_combination(M[hard], Pd, Pg, d[hard], g[hard])):
+        pair = pair_combination(M[hard], Pd, Pg, d[hard], g[hard])
+        start[hard] = pair
+        for v in (vectors[:, :, 1], pair):
             met, met_delta = _meet(M[hard], structure, v, upper[hard])
             gain = met > lower[hard]
             lower[hard[gain]] = met[gain]
@@ -759,62 +766,7 @@ def _newton_stage(M: np.ndarray, basis: _ScalingBasis, tol: float) -> tuple[np.n
     x = np.concatenate([d, g], axis=1)
     x *= (N / (d @ basis.trace[:n_d]))[:, None]
     D, G = basis.matrices(x)
-    return upper, lower, delta, D, G, x, upper - lower <= tol * upper, trusted
-
-
-def _pair_combination(
-    M: np.ndarray, Pd: np.ndarray, Pg: np.ndarray, d: np.ndarray, g: np.ndarray
-) -> np.ndarray:
-    """At a double top eigenvalue, the combination of its two eigenvectors nearest stationarity.
-
-    Where the optimum is a kink, the top two eigenvalues of the pencil meet and neither
-    eigenvector is stationary; optimality means that some y y^H on their span (y of unit
-    length, y y^H = (I + n . sigma) / 2 for a unit Bloch vector n) makes every derivative
-    y^H B_k y vanish, B_k[p, q] = v_p^H (dA/dx_k - lambda dD/dx_k) v_q. Each condition is
-    affine in n; the unit n of least squares solves the secular equation of the
-    sphere-constrained problem. Returns v = y1 v1 + y2 v2, shape (S, N).
-    """
-    top2, Vg, _ = top_pair(M, d, g, Pd, Pg)
-    Ag = np.einsum("sij,sjp->sip", M, Vg)
-    level = top2[:, -1]
-    on_d = np.conj(Ag)[:, :, :, None] * Ag[:, :, None, :] - level[:, None, None, None] * (
-        np.conj(Vg)[:, :, :, None] * Vg[:, :, None, :]
-    )
-    cross = np.conj(Vg)[:, :, :, None] * Ag[:, :, None, :]
-    on_g = 1j * (cross - np.conj(np.swapaxes(cross, 2, 3)))
-    B = np.concatenate(
-        [np.einsum("ki,sipq->skpq", Pd, on_d), np.einsum("ki,sipq->skpq", Pg, on_g)], axis=1
-    )
-    c = 0.5 * np.real(B[:, :, 0, 0] + B[:, :, 1, 1])
-    b = np.stack(
-        [
-            np.real(B[:, :, 0, 1]),
-            -np.imag(B[:, :, 0, 1]),
-            0.5 * np.real(B[:, :, 0, 0] - B[:, :, 1, 1]),
-        ],
-        axis=2,
-    )  # (S, K, 3)
-    # min |c + b n|^2 over |n| = 1: n = -(H + t I)^-1 b^T c with t > -h_min and |n(t)| = 1
-    h, U = np.linalg.eigh(np.swapaxes(b, 1, 2) @ b)
-    r = np.einsum("sji,sj->si", U, np.einsum("skj,sk->sj", b, c))
-    floor = -h[:, 0] + 1e-12 * (np.abs(h[:, -1]) + _TINY)
-    t = np.maximum(-h[:, 0] + np.abs(r[:, 0]), floor)  # |n(t)| <= 1 from here on
-    with np.errstate(all="ignore"):
-        for _ in range(30):
-            q = r / (h + t[:, None])
-            norm = np.maximum(np.sqrt(np.sum(q**2, axis=1)), _TINY)
-            slope = np.sum(q**2 / (h + t[:, None]), axis=1) / norm**3
-            # Newton on 1 / |n(t)| - 1, nearly linear in t
-            t = np.maximum(t - (1.0 / norm - 1.0) / slope, floor)
-        n = -np.einsum("sij,sj->si", U, r / (h + t[:, None]))
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), _TINY)
-    # where the secular equation broke down (a degenerate case), the top eigenvector itself
-    n = np.where(np.all(np.isfinite(n), axis=1, keepdims=True), n, [0.0, 0.0, -1.0])
-    theta = np.arccos(np.clip(n[:, 2], -1.0, 1.0))
-    phi = np.arctan2(n[:, 1], n[:, 0])
-    # column 0 is the second eigenvector, column 1 the top one (ascending order)
-    first = np.cos(theta / 2)[:, None] * Vg[:, :, 0]
-    return first + (np.exp(1j * phi) * np.sin(theta / 2))[:, None] * Vg[:, :, 1]
+    return upper, lower, delta, D, G, start, upper - lower <= tol * upper, trusted
 
 
 def _meet(

@@ -28,7 +28,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["NewtonResult", "dual_bound", "minimise_bound", "minimise_kink", "top_pair"]
+__all__ = [
+    "NewtonResult",
+    "dual_bound",
+    "minimise_bound",
+    "minimise_kink",
+    "pair_combination",
+    "top_pair",
+]
 
 _TINY = 1e-300
 # the largest step in log d, and the step below which the optimum is taken to lie at d -> 0
@@ -314,6 +321,54 @@ def _ball_points(count: int = 240) -> np.ndarray:
     return np.concatenate([np.zeros((1, 3))] + [r * sphere for r in (1.0, 0.9, 0.6, 0.3)])
 
 
+def _bloch(B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """tr(B (I + n . sigma) / 2) = c + b . n for Hermitian 2 x 2 B (..., 2, 2): c, b (..., 3)."""
+    c = 0.5 * np.real(B[..., 0, 0] + B[..., 1, 1])
+    b = np.stack(
+        [np.real(B[..., 0, 1]), -np.imag(B[..., 0, 1]), 0.5 * np.real(B[..., 0, 0] - B[..., 1, 1])],
+        axis=-1,
+    )
+    return c, b
+
+
+def pair_combination(
+    M: np.ndarray, Pd: np.ndarray, Pg: np.ndarray, d: np.ndarray, g: np.ndarray
+) -> np.ndarray:
+    """At a double top eigenvalue, the combination of its two eigenvectors nearest stationarity.
+
+    Where the optimum is a kink, the top two eigenvalues of the pencil meet and neither
+    eigenvector is stationary; optimality means that some y y^H on their span (y of unit
+    length, y y^H = (I + n . sigma) / 2 for a unit Bloch vector n) makes every derivative
+    y^H B_k y vanish, B_k[p, q] = v_p^H (dA/dx_k - lambda dD/dx_k) v_q. Each condition is
+    affine in n; the unit n of least squares solves the secular equation of the
+    sphere-constrained problem. Returns v = y1 v1 + y2 v2, shape (S, N).
+    """
+    top2, Vg, _ = top_pair(M, d, g, Pd, Pg)
+    alpha, beta = _pair_terms(Vg, np.einsum("sij,sjp->sip", M, Vg), Pd, Pg)
+    c, b = _bloch(alpha - top2[:, -1, None, None, None] * beta)  # (S, K), (S, K, 3)
+    # min |c + b n|^2 over |n| = 1: n = -(H + t I)^-1 b^T c with t > -h_min and |n(t)| = 1
+    h, U = np.linalg.eigh(np.swapaxes(b, 1, 2) @ b)
+    r = np.einsum("sji,sj->si", U, np.einsum("skj,sk->sj", b, c))
+    floor = -h[:, 0] + 1e-12 * (np.abs(h[:, -1]) + _TINY)
+    t = np.maximum(-h[:, 0] + np.abs(r[:, 0]), floor)  # |n(t)| <= 1 from here on
+    with np.errstate(all="ignore"):
+        for _ in range(30):
+            q = r / (h + t[:, None])
+            norm = np.maximum(np.sqrt(np.sum(q**2, axis=1)), _TINY)
+            slope = np.sum(q**2 / (h + t[:, None]), axis=1) / norm**3
+            # Newton on 1 / |n(t)| - 1, nearly linear in t
+            t = np.maximum(t - (1.0 / norm - 1.0) / slope, floor)
+        n = -np.einsum("sij,sj->si", U, r / (h + t[:, None]))
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), _TINY)
+    # where the secular equation broke down (a degenerate case), the top eigenvector itself
+    n = np.where(np.all(np.isfinite(n), axis=1, keepdims=True), n, [0.0, 0.0, -1.0])
+    theta = np.arccos(np.clip(n[:, 2], -1.0, 1.0))
+    phi = np.arctan2(n[:, 1], n[:, 0])
+    # column 0 is the second eigenvector, column 1 the top one (ascending order)
+    first = np.cos(theta / 2)[:, None] * Vg[:, :, 0]
+    return first + (np.exp(1j * phi) * np.sin(theta / 2))[:, None] * Vg[:, :, 1]
+
+
 def dual_bound(
     M: np.ndarray, Pd: np.ndarray, Pg: np.ndarray, d: np.ndarray, g: np.ndarray
 ) -> np.ndarray:
@@ -333,28 +388,15 @@ def dual_bound(
     alpha, beta = _pair_terms(V2, A2, Pd, Pg)  # (S, K, 2, 2)
     n_d = len(Pd)
 
-    def bloch(B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """tr(B (I + n . sigma) / 2) = c + b . n for Hermitian 2 x 2 B (..., 2, 2)."""
-        c = 0.5 * np.real(B[..., 0, 0] + B[..., 1, 1])
-        b = np.stack(
-            [
-                np.real(B[..., 0, 1]),
-                -np.imag(B[..., 0, 1]),
-                0.5 * np.real(B[..., 0, 0] - B[..., 1, 1]),
-            ],
-            axis=-1,
-        )
-        return c, b
-
-    ca, ba = bloch(alpha[:, :n_d])
-    cb, bb = bloch(beta[:, :n_d])
+    ca, ba = _bloch(alpha[:, :n_d])
+    cb, bb = _bloch(beta[:, :n_d])
     if len(Pg) == 2:
-        gamma = _best_on_line(ca, ba, cb, bb, *bloch(alpha[:, n_d:]))
+        gamma = _best_on_line(ca, ba, cb, bb, *_bloch(alpha[:, n_d:]))
         return np.where(np.isfinite(top2[:, -1]), gamma, -np.inf)
     points = np.broadcast_to(_ball_points(), (S, len(_ball_points()), 3))
     inside = np.ones(points.shape[:2], dtype=bool)
     if len(Pg):
-        cg, bg = bloch(alpha[:, n_d:])  # (S, n_g), (S, n_g, 3)
+        cg, bg = _bloch(alpha[:, n_d:])  # (S, n_g), (S, n_g, 3)
         # project the points onto {n : cg + bg n = 0} (least squares where inconsistent)
         pinv = np.linalg.pinv(bg)  # (S, 3, n_g)
         base = -np.einsum("sij,sj->si", pinv, cg)
