@@ -171,6 +171,36 @@ def mu(
     Ms[live] = Mp[live] / scale[live, None, None]
 
     basis = _ScalingBasis(structure, full_hermitian=scalings == "full")
+    upper, lower, delta, D, G = _bounds(Ms, live, basis, tol, max_iterations)
+    upper = np.where(live, upper * scale, 0.0)
+    lower = np.minimum(np.where(live, lower * scale, 0.0), upper)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        delta = np.where(live[:, None, None], delta / np.where(live, scale, 1.0)[:, None, None], 0)
+    delta = np.where((lower > 0)[:, None, None], delta, 0)
+    # The scalings were found for M / scale: D is scale-free, G scales with M.
+    G = G * np.where(live, scale, 0.0)[:, None, None]
+    N = structure.size
+    return MuBounds(
+        upper=upper.reshape(batch),
+        lower=lower.reshape(batch),
+        D=D.reshape(*batch, N, N),
+        G=G.reshape(*batch, N, N),
+        perturbation=structure.unpad_perturbation(delta).reshape(
+            *batch, structure.n_in, structure.n_out
+        ),
+        structure=structure,
+    )
+
+
+def _bounds(
+    Ms: np.ndarray, live: np.ndarray, basis: _ScalingBasis, tol: float, max_iterations: int
+) -> tuple[np.ndarray, ...]:
+    """upper, lower, delta, D, G for the scaled matrices Ms (S, N, N), zero where not live.
+
+    Newton's method on the bound first where it applies; the method of centres for the entries
+    it leaves neither certified nor proved optimal, keeping Newton's bounds where better.
+    """
+    structure = basis.structure
     S = Ms.shape[0]
     upper = np.zeros(S)
     lower = np.zeros(S)
@@ -208,24 +238,7 @@ def mu(
             full[rest[kept]] = part[kept]
         kept = before[1] > lower[rest]
         lower[rest[kept]], delta[rest[kept]] = before[1][kept], before[2][kept]
-    upper = np.where(live, upper * scale, 0.0)
-    lower = np.minimum(np.where(live, lower * scale, 0.0), upper)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        delta = np.where(live[:, None, None], delta / np.where(live, scale, 1.0)[:, None, None], 0)
-    delta = np.where((lower > 0)[:, None, None], delta, 0)
-    # The scalings were found for M / scale: D is scale-free, G scales with M.
-    G = G * np.where(live, scale, 0.0)[:, None, None]
-    N = structure.size
-    return MuBounds(
-        upper=upper.reshape(batch),
-        lower=lower.reshape(batch),
-        D=D.reshape(*batch, N, N),
-        G=G.reshape(*batch, N, N),
-        perturbation=structure.unpad_perturbation(delta).reshape(
-            *batch, structure.n_in, structure.n_out
-        ),
-        structure=structure,
-    )
+    return upper, lower, delta, D, G
 
 
 def _bounds_by_centres(
