@@ -163,7 +163,7 @@ def test_kink_sqp_and_smooth_newton_reach_the_optimum_and_duality_certifies_it()
     assert sqp.converged.mean() > 0.6
     assert np.all(np.abs(sqp.bound[sqp.converged] / optimum[sqp.converged] - 1) < 1e-6)
     # weak duality: never above the optimum, and tight (within 1e-4) at most converged kinks
-    gamma = nt.dual_bound(M[kinks], PD, PG, sqp.d, sqp.g)
+    gamma = nt.dual_bound(M[kinks], PD, PG, nt.top_pair(M[kinks], sqp.d, sqp.g, PD, PG))
     assert np.all(gamma <= optimum * (1 + 1e-9))
     assert np.mean(gamma[sqp.converged] >= (1 - 1e-4) * optimum[sqp.converged]) > 0.8
     # smooth rows: Newton's own optimum, to 1e-8 of the method of centres

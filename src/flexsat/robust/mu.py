@@ -764,18 +764,18 @@ def _newton_stage(M: np.ndarray, basis: _ScalingBasis, tol: float) -> tuple[np.n
             bound[take], d[take], g[take] = more.bound[gain], more.d[gain], more.g[gain]
         upper[hard] = np.sqrt(bound[hard])
         # the perturbations of the top eigenvector and of the best pair combination
-        _, vectors, _ = top_pair(M[hard], d[hard], g[hard], Pd, Pg)
-        pair = pair_combination(M[hard], Pd, Pg, d[hard], g[hard])
-        start[hard] = pair
-        for v in (vectors[:, :, 1], pair):
+        values, vectors = top_pair(M[hard], d[hard], g[hard], Pd, Pg)
+        combination = pair_combination(M[hard], Pd, Pg, (values, vectors))
+        start[hard] = combination
+        for v in (vectors[:, :, 1], combination):
             met, met_delta = _meet(M[hard], structure, v, upper[hard])
             gain = met > lower[hard]
             lower[hard[gain]] = met[gain]
             delta[hard[gain]] = met_delta[gain]
         # where a gap is left, duality tells whether the upper bound is optimal
-        hard = hard[upper[hard] - lower[hard] > tol * upper[hard]]
-        gamma = dual_bound(M[hard], Pd, Pg, d[hard], g[hard])
-        trusted[hard] = gamma >= (1 - tol) ** 2 * bound[hard]
+        left = upper[hard] - lower[hard] > tol * upper[hard]
+        gamma = dual_bound(M[hard[left]], Pd, Pg, (values[left], vectors[left]))
+        trusted[hard[left]] = gamma >= (1 - tol) ** 2 * bound[hard[left]]
     x = np.concatenate([d, g], axis=1)
     x *= (N / (d @ basis.trace[:n_d]))[:, None]
     D, G = basis.matrices(x)
@@ -816,16 +816,15 @@ def _meet_exact(
         aa = np.maximum(np.sum(np.abs(a[:, sl]) ** 2, axis=1), _TINY)
         av = np.sum(np.conj(a[:, sl]) * v[:, sl], axis=1) * safe_beta / aa
         if blk.kind == "full":
+            size = np.linalg.norm(v[:, sl], axis=1) * safe_beta / np.sqrt(aa)
             outer = v[:, sl, None] * np.conj(a[:, None, sl])
-            Qb = outer * (safe_beta / aa)[:, None, None]
-            size = np.linalg.norm(v[:, sl], axis=1) * np.sqrt(aa) * safe_beta / aa
+            Q[:, sl, sl] = outer * (safe_beta / aa / np.maximum(size, 1.0))[:, None, None]
         else:
             value = np.real(av) if blk.kind == "real" else av
             size = np.abs(value)
             value = np.where(size > 1, value / np.maximum(size, _TINY), value)
-            Qb = value[:, None, None] * np.eye(blk.size)
+            Q[:, sl, sl] = value[:, None, None] * np.eye(blk.size)
         norms.append(np.minimum(size, 1.0))
-        Q[:, sl, sl] = Qb if blk.kind != "full" else Qb / np.maximum(size, 1.0)[:, None, None]
     norms = np.array(norms).T  # (S, m)
     owner_real = np.concatenate([np.full(b.size, b.kind == "real") for b in structure.blocks])
     block_real = np.array([b.kind == "real" for b in structure.blocks])
@@ -908,7 +907,6 @@ def _lower_bound(
     restarts: int,
     seed: int = 0,
     start: np.ndarray | None = None,
-    iterations: int = 80,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Power-iteration lower bound, its perturbation, and the block scalings d (S, m) of the
     iteration's fixed point (a starting point for the upper bound), for M (S, N, N).
@@ -928,9 +926,7 @@ def _lower_bound(
     starts = [start]
     starts += [rng.normal(size=(S, N)) + 1j * rng.normal(size=(S, N)) for _ in range(restarts - 1)]
     b0 = np.concatenate(starts) + 0.01 * (rng.random((restarts * S, N)) - 0.5)
-    lower, delta, d_fixed = _power_iteration(
-        np.tile(Mb, (restarts, 1, 1)), structure, b0, iterations
-    )
+    lower, delta, d_fixed = _power_iteration(np.tile(Mb, (restarts, 1, 1)), structure, b0)
     pick = np.argmax(lower.reshape(restarts, S), axis=0) * S + np.arange(S)
     return lower[pick], delta[pick], d_fixed[pick] * d
 

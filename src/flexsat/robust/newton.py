@@ -111,6 +111,20 @@ def _balanced(
     return C, s, Mh
 
 
+def _eigen(
+    M: np.ndarray, d: np.ndarray, g: np.ndarray, Pd: np.ndarray, Pg: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eigenvalues (S, N, ascending) of the pencil, its generalised eigenvectors Vg
+    (Vg^H D Vg = I) and M Vg; rows whose balanced matrix is not finite get infinite
+    eigenvalues (no bound)."""
+    C, s, Mh = _balanced(M, d, g, Pd, Pg)
+    broken = ~np.all(np.isfinite(C), axis=(1, 2))
+    C[broken] = 0
+    lam, V = np.linalg.eigh(C)
+    lam[broken] = np.inf
+    return lam, V / s[:, :, None], (Mh @ V) / s[:, :, None]
+
+
 def _pair_terms(
     Vg: np.ndarray, AV: np.ndarray, Pd: np.ndarray, Pg: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -153,12 +167,11 @@ def _max_terms(
 
 def top_pair(
     M: np.ndarray, d: np.ndarray, g: np.ndarray, Pd: np.ndarray, Pg: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray]:
     """The two largest eigenvalues (S, 2) of the pencil and their generalised eigenvectors
     (S, N, 2), D-orthonormal, in ascending order."""
-    C, s, _ = _balanced(M, d, g, Pd, Pg)
-    lam, V = np.linalg.eigh(C)
-    return lam[:, -2:], V[:, :, -2:] / s[:, :, None], lam
+    lam, Vg, _ = _eigen(M, d, g, Pd, Pg)
+    return lam[:, -2:], Vg[:, :, -2:]
 
 
 def minimise_bound(
@@ -201,10 +214,8 @@ def minimise_bound(
 
     def evaluate(Mr: np.ndarray, dr: np.ndarray, gr: np.ndarray) -> tuple[np.ndarray, ...]:
         """Value, reduced gradient and Hessian in (log d_2.., g), v and separation."""
-        C, s, Mh = _balanced(Mr, dr, gr, Pd, Pg)
-        lam, V = np.linalg.eigh(C)
-        Vg = V / s[:, :, None]
-        value, grad, hess = _max_terms(lam, Vg, (Mh @ V) / s[:, :, None], Pd, Pg)
+        lam, Vg, AV = _eigen(Mr, dr, gr, Pd, Pg)
+        value, grad, hess = _max_terms(lam, Vg, AV, Pd, Pg)
         J = np.concatenate([dr, np.ones_like(gr)], axis=1)
         hess *= J[:, :, None] * J[:, None, :]
         grad *= J
@@ -332,7 +343,7 @@ def _bloch(B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def pair_combination(
-    M: np.ndarray, Pd: np.ndarray, Pg: np.ndarray, d: np.ndarray, g: np.ndarray
+    M: np.ndarray, Pd: np.ndarray, Pg: np.ndarray, pair: tuple[np.ndarray, np.ndarray]
 ) -> np.ndarray:
     """At a double top eigenvalue, the combination of its two eigenvectors nearest stationarity.
 
@@ -341,9 +352,10 @@ def pair_combination(
     length, y y^H = (I + n . sigma) / 2 for a unit Bloch vector n) makes every derivative
     y^H B_k y vanish, B_k[p, q] = v_p^H (dA/dx_k - lambda dD/dx_k) v_q. Each condition is
     affine in n; the unit n of least squares solves the secular equation of the
-    sphere-constrained problem. Returns v = y1 v1 + y2 v2, shape (S, N).
+    sphere-constrained problem. ``pair`` is :func:`top_pair` at the point. Returns
+    v = y1 v1 + y2 v2, shape (S, N).
     """
-    top2, Vg, _ = top_pair(M, d, g, Pd, Pg)
+    top2, Vg = pair
     alpha, beta = _pair_terms(Vg, np.einsum("sij,sjp->sip", M, Vg), Pd, Pg)
     c, b = _bloch(alpha - top2[:, -1, None, None, None] * beta)  # (S, K), (S, K, 3)
     # min |c + b n|^2 over |n| = 1: n = -(H + t I)^-1 b^T c with t > -h_min and |n(t)| = 1
@@ -370,9 +382,10 @@ def pair_combination(
 
 
 def dual_bound(
-    M: np.ndarray, Pd: np.ndarray, Pg: np.ndarray, d: np.ndarray, g: np.ndarray
+    M: np.ndarray, Pd: np.ndarray, Pg: np.ndarray, pair: tuple[np.ndarray, np.ndarray]
 ) -> np.ndarray:
-    """A certified lower bound on the optimal lambda from the top two eigenvectors at (d, g).
+    """A certified lower bound on the optimal lambda from the top two eigenvectors at a point,
+    ``pair`` = :func:`top_pair` there.
 
     For any Hermitian Y >= 0 and any parameters, lambda_max(A, D) >= tr(Y A) / tr(Y D). When
     tr(Y dA/dg_k) = 0 for every G parameter, this ratio is a ratio of linear forms in d alone,
@@ -382,7 +395,7 @@ def dual_bound(
     conditions are affine in n, and the best n on their solution set within the ball is
     searched over a fixed set of points projected onto it. Returns -inf where no n meets them.
     """
-    top2, V2, _ = top_pair(M, d, g, Pd, Pg)
+    top2, V2 = pair
     S = M.shape[0]
     A2 = np.einsum("sij,sjp->sip", M, V2)
     alpha, beta = _pair_terms(V2, A2, Pd, Pg)  # (S, K, 2, 2)
@@ -567,16 +580,8 @@ def minimise_kink(
     cluster = np.array([N - 2, N - 1])
 
     def evaluate(dr: np.ndarray, gr: np.ndarray, Mr: np.ndarray) -> tuple[np.ndarray, ...]:
-        C, s, Mh = _balanced(Mr, dr, gr, Pd, Pg)
-        finite = np.all(np.isfinite(C), axis=(1, 2))
-        C[~finite] = 0
-        lam, V = np.linalg.eigh(C)
-        return (
-            np.where(finite, lam[:, -1], np.inf),
-            lam,
-            V / s[:, :, None],
-            (Mh @ V) / s[:, :, None],
-        )
+        lam, Vg, AV = _eigen(Mr, dr, gr, Pd, Pg)
+        return lam[:, -1], lam, Vg, AV
 
     top, lam, Vg, AV = evaluate(d, g, M)
     if K == 1 or N < 2:
