@@ -110,3 +110,26 @@ def test_cli_bad_section_exits_2_without_output(tmp_path, capsys):
     captured = capsys.readouterr()
     assert captured.out == "" and "hub.inertia.q" in captured.err
     assert not figure.exists()
+
+
+def test_robust_stability_bounds_at_default_accuracy_match_a_tight_run(tmp_path, monkeypatch):
+    # near 65 rad/s the optimal D of the paper's RS problem spans more than 13 decades (a real
+    # parameter that does not matter there): a bound there was once left 7 % loose
+    import flexsat.robustness as robustness
+    from flexsat.robust import frequency_response, mu
+
+    captured = []
+    real = robustness.mu_response
+
+    def spy(system, blocks, omega, **kw):
+        captured.append((system, blocks, kw))
+        return real(system, blocks, omega, **kw)
+
+    monkeypatch.setattr(robustness, "mu_response", spy)
+    robustness.analyse(_small_config(tmp_path))
+    system, blocks, kw = captured[0]
+    M = frequency_response(system, np.linspace(64.8, 65.2, 9))
+    default = mu(M, blocks, **kw)
+    tight = mu(M, blocks, tol=1e-7, max_iterations=500, **kw)
+    assert np.all(default.upper <= tight.upper * (1 + 1e-3))
+    assert np.all(default.lower <= default.upper)

@@ -280,9 +280,12 @@ def _bounds_by_centres(
         lower[retry[better]] = more[better]
         delta[retry[better]] = more_delta[better]
     # the bound is what its certificate proves: lambda_max of the pencil at the returned D, G
+    # (where D is too ill-conditioned for that check in these coordinates, inf, the bound
+    # found in the recentred coordinates stands)
     MH = np.conj(np.swapaxes(Ms, -1, -2))
     proved = _max_generalised_eigenvalue(_hermitian(MH @ D @ Ms + 1j * (G @ Ms - MH @ G)), D)
-    upper = np.maximum(upper, np.sqrt(np.maximum(proved, 0.0)))
+    checked = np.isfinite(proved)
+    upper = np.where(checked, np.maximum(upper, np.sqrt(np.maximum(proved, 0.0))), upper)
     lower = np.minimum(lower, upper)
     # back to the caller's scale: D is scale-free, G scales with M
     factor = sigma[:, None, None]
