@@ -32,6 +32,7 @@ from flexsat.spacecraft import REGISTRY, SpacecraftParams, parameter
 __all__ = [
     "COMPUTE",
     "DEFAULT_CHUNK_SIZE",
+    "DEFAULT_REPORT_SAMPLES",
     "CampaignSettings",
     "ParameterSpread",
     "Requirements",
@@ -45,6 +46,11 @@ COMPUTE = ("eigenvalues", "manoeuvre")
 
 DEFAULT_CHUNK_SIZE = {"eigenvalues": 5_000, "manoeuvre": 500}
 """Samples per chunk when ``[campaign]`` does not say: a chunk is one vectorised batch."""
+
+DEFAULT_REPORT_SAMPLES = {"eigenvalues": 10_000, "manoeuvre": 2_000}
+"""Samples of the campaign that ``flexsat run`` puts in its report when ``[campaign]
+report_samples`` does not say: about 5 s each on two cores (eosat's 10,000 eigenvalue samples
+take 18 s, paper's 10,000 manoeuvres about 15 min); ``flexsat campaign`` runs all ``samples``."""
 
 
 @dataclass(frozen=True)
@@ -124,6 +130,9 @@ class CampaignSettings:
     rtol, atol : float
         Tolerances of the manoeuvres' integrator: looser than a single simulation's, since
         metrics to 1e-6 need no 1e-9 trajectories.
+    report_samples : int or None
+        Samples of the campaign in ``flexsat run``'s report (None: see
+        :attr:`study_samples`).
     """
 
     samples: int
@@ -135,6 +144,22 @@ class CampaignSettings:
     dt: float = 0.5
     rtol: float = 1e-6
     atol: float = 1e-8
+    report_samples: int | None = None
+
+    @property
+    def study_samples(self) -> int:
+        """Samples the study's report runs: the first ``report_samples`` (default
+        :data:`DEFAULT_REPORT_SAMPLES` of ``compute``) of the campaign, at most ``samples``.
+
+        The sample seeds do not depend on the count, so they are the first samples of the
+        whole campaign (sample ``i`` is the same in both).
+        """
+        cap = (
+            DEFAULT_REPORT_SAMPLES[self.compute]
+            if self.report_samples is None
+            else self.report_samples
+        )
+        return min(self.samples, cap)
 
 
 def parse_campaign(section: Mapping[str, Any], source: str | None = None) -> CampaignSettings:
@@ -169,6 +194,7 @@ def parse_campaign(section: Mapping[str, Any], source: str | None = None) -> Cam
             "dt",
             "rtol",
             "atol",
+            "report_samples",
         ),
         path,
         source,
@@ -204,7 +230,12 @@ def parse_campaign(section: Mapping[str, Any], source: str | None = None) -> Cam
             'needs a manoeuvre: set campaign.compute = "manoeuvre"',
             source,
         )
-    defaults = CampaignSettings(samples, seed, compute, chunk_size, parameters, requirements)
+    report_samples = take_int(
+        section, "report_samples", path, default=None, minimum=1, source=source
+    )
+    defaults = CampaignSettings(
+        samples, seed, compute, chunk_size, parameters, requirements, report_samples=report_samples
+    )
     return dataclasses.replace(
         defaults,
         **{

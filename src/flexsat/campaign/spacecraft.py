@@ -262,7 +262,9 @@ def build_campaign(
     )
     document = dict(loaded.document)
     document["campaign"] = {
-        k: v for k, v in document["campaign"].items() if k not in ("samples", "chunk_size")
+        k: v
+        for k, v in document["campaign"].items()
+        if k not in ("samples", "chunk_size", "report_samples")
     }
     # Sections the samples do not depend on may change without making the folder foreign.
     unused = ("robustness",) if settings.compute == "manoeuvre" else ("robustness", "simulation")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
 
 from flexsat.cli._common import (
     STRICT_EXIT,
@@ -57,10 +56,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the study, write the report folder, print a summary.
 
-    With ``[requirements]`` the verdict follows the summary (``"verdict"`` in the JSON, the
-    table on stderr): the step, panel and wheel requirements on each axis's nonlinear
-    manoeuvre, the panel damping on the design, mu on the mu-analysis, the margins on the
-    continuous (and sampled) loop. The report itself does not show it.
+    With ``[requirements]`` the study's verdict (:func:`flexsat.report.verdict.study_verdict`:
+    the EA design's requirements, those of the comparison designs where the study has their
+    data, and which of them do better on a failed one) follows the summary: ``"verdict"`` in
+    the JSON, equal to ``results.json["verdict"]``, and EA's table on stderr. The report opens
+    with it.
 
     Parameters
     ----------
@@ -89,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
         results = run_study(study)
         write_report(build_report(results), results.as_dict(), staging)
     summary = {**results.summary(), "out": str(args.out), "report": str(args.out / "report.html")}
-    verdict = None if study.requirements is None else _verdict(results)
+    # the study's verdict, as results.json and the report have it
+    verdict = results.verdict
     if verdict is not None:
         summary["verdict"] = verdict.as_dict()
     if args.json:
@@ -97,36 +98,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         info(f"flexsat run: report written to {args.out / 'report.html'}")
         if verdict is not None:
-            info(verdict.table())
+            info(verdict.ea.table())
     for part, message in results.failed.items():
         info(f"flexsat run: {part} failed (the report says so): {message}")
     if results.failed:
         return 1
     if args.strict and verdict is not None and verdict.passed is False:
-        info(f"flexsat run: --strict: {verdict.summary()}")
+        info(f"flexsat run: --strict: {verdict.ea.summary()}")
         return STRICT_EXIT
     return 0
-
-
-def _verdict(results: Any) -> Any:
-    """The study's results against the config's ``[requirements]``."""
-    from flexsat.requirements import ManoeuvreResult, check_requirements
-
-    options = results.simulation.options
-    manoeuvres = [
-        ManoeuvreResult.from_response(nonlinear, axis, options.profile)
-        for axis, (_linear, nonlinear) in results.simulation.ea.responses.items()
-    ]
-    loops = [results.margins]
-    implementation = results.implementation
-    if implementation is not None and implementation.margins is not None:
-        loops.append(implementation.margins)
-    # a mu-analysis skipped or failed is NotComputed, not a RobustnessStudy
-    robustness = results.robustness if hasattr(results.robustness, "stability_margin") else None
-    return check_requirements(
-        results.study.requirements,
-        design=results.design,
-        manoeuvres=manoeuvres,
-        robustness=robustness,
-        margins=loops,
-    )

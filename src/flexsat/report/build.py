@@ -9,6 +9,7 @@ from flexsat.report.results import RunInfo, StudyResults
 from flexsat.report.sections import (
     about_section,
     at_a_glance,
+    campaign_section,
     comparison_section,
     decoupling_section,
     design_section,
@@ -17,6 +18,8 @@ from flexsat.report.sections import (
     open_loop_section,
     robustness_section,
     simulation_section,
+    verdict_paragraph,
+    verdict_section,
     what_holds,
 )
 
@@ -44,6 +47,7 @@ def build_report(results: StudyResults) -> Report:
         f"flexsat design {config} --plot {'figure-4' if reproduces else 'eigenvalues'}.png",
     ]
     sections = (
+        verdict_section(results.verdict),
         open_loop_section(results.modal, paper_study=reproduces),
         design_section(results.design, sc.input_names, paper_study=reproduces),
         decoupling_section(results.comparison, paper_study=reproduces),
@@ -64,13 +68,17 @@ def build_report(results: StudyResults) -> Report:
                 implementation_section(results.implementation, results.margins, results.simulation),
             )
         ),
+        *(() if results.campaign is None else (campaign_section(results.campaign, str(config)),)),
         about_section(results.run, commands, paper_study=reproduces),
     )
+    # The first paragraph is the verdict (or that no requirements were given).
+    verdict = verdict_paragraph(results.verdict)
     run = results.run
     if not reproduces:
         return Report(
             title=f"Design dossier of {sc.name!r}: attitude control by eigenstructure assignment",
             summary=(
+                verdict,
                 f"What holds for {sc.name!r} and what does not, from this run's results: "
                 + what_holds(results),
                 "This report is the design dossier of the spacecraft described by the config "
@@ -88,6 +96,7 @@ def build_report(results: StudyResults) -> Report:
     return Report(
         title=f"flexsat study of {sc.name!r}: eigenstructure assignment for a flexible spacecraft",
         summary=(
+            verdict,
             "This report reruns the study of the paper “" + paper.PAPER_TITLE + "” on the "
             "spacecraft described by the config named above: the open-loop modes of the "
             "linearised model, a static state-feedback controller u = K x designed by "

@@ -15,16 +15,20 @@ from typing import TYPE_CHECKING, Any, Literal
 from flexsat.stability import unstable
 
 if TYPE_CHECKING:
+    from flexsat.campaign.settings import CampaignSettings
+    from flexsat.campaign.summary import CampaignSummary
     from flexsat.design import Design
     from flexsat.design.compare import DesignComparison
     from flexsat.design.digital import DigitalLoop, ImplementationOptions
     from flexsat.design.observer import ObserverController, SensorOptions
     from flexsat.modal import ModalAnalysis
+    from flexsat.report.verdict import StudyVerdict
     from flexsat.robustness import LoopMargins, RobustnessStudy
     from flexsat.sim import ManoeuvreResponse, SimulationOptions, StepManoeuvres, StepMetrics
     from flexsat.study import Study
 
 __all__ = [
+    "CampaignResults",
     "ImplementationResults",
     "NotComputed",
     "RunInfo",
@@ -236,6 +240,34 @@ class ImplementationResults:
 
 
 @dataclass(frozen=True)
+class CampaignResults:
+    """The ``[campaign]`` as run by the study: its first samples, summarised.
+
+    Attributes
+    ----------
+    settings : CampaignSettings
+        The config's ``[campaign]`` (``samples``: the whole campaign's count).
+    summary : CampaignSummary
+        Of the samples run (:attr:`CampaignSettings.study_samples` of them): failure
+        probability with its interval, worst samples by requirement, histograms.
+    """
+
+    settings: CampaignSettings
+    summary: CampaignSummary
+
+    @property
+    def capped(self) -> bool:
+        """True when the study ran fewer samples than the campaign has."""
+        return self.summary.samples < self.settings.samples
+
+    def as_dict(self) -> dict[str, Any]:
+        """``summary.json``'s document without its run (folder, times), and the campaign's own
+        sample count as ``configured_samples``."""
+        document = {key: value for key, value in self.summary.as_dict().items() if key != "run"}
+        return {**document, "configured_samples": self.settings.samples}
+
+
+@dataclass(frozen=True)
 class StudyResults:
     """Every result of a study, as objects.
 
@@ -262,6 +294,12 @@ class StudyResults:
     implementation : ImplementationResults or None
         The digital controller (``[implementation]``, ``[sensors]``); None when the config has
         neither section.
+    campaign : CampaignResults or NotComputed or None
+        The ``[campaign]`` (its first samples); NotComputed when it failed; None without the
+        section.
+    verdict : StudyVerdict or None
+        The ``[requirements]`` checked on these results (:func:`flexsat.report.verdict.
+        study_verdict`); None without the section.
     """
 
     study: Study
@@ -274,6 +312,8 @@ class StudyResults:
     margins: LoopMargins
     run: RunInfo
     implementation: ImplementationResults | None = None
+    campaign: CampaignResults | NotComputed | None = None
+    verdict: StudyVerdict | None = None
 
     @property
     def digital_margins(self) -> LoopMargins | None:
@@ -283,10 +323,11 @@ class StudyResults:
     @property
     def failed(self) -> dict[str, str]:
         """The parts that failed (part -> message); empty when the study is complete."""
-        robustness = self.robustness
-        if isinstance(robustness, NotComputed) and robustness.reason == "failed":
-            return {"robustness": robustness.message}
-        return {}
+        return {
+            part: result.message
+            for part, result in (("robustness", self.robustness), ("campaign", self.campaign))
+            if isinstance(result, NotComputed) and result.reason == "failed"
+        }
 
     def _design(self) -> dict[str, Any]:
         """The design as ``flexsat design --json`` gives it: with its loop's stability."""
@@ -310,8 +351,11 @@ class StudyResults:
                 **{key: r.as_dict() for key, r in self.robustness_comparison.items()},
             },
             "margins": self.margins.as_dict(),
+            "verdict": None if self.verdict is None else self.verdict.as_dict(),
             "run": self.run.as_dict(),
         }
+        if self.campaign is not None:
+            out["campaign"] = self.campaign.as_dict()
         imp = self.implementation
         if imp is not None:
             # keys only with the sections, so that other configs' documents are unchanged

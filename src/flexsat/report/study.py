@@ -9,6 +9,7 @@ draws the report from them.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import platform
 import sys
 import time
@@ -24,12 +25,14 @@ from flexsat.names import AXES
 from flexsat.processes import WorkerPool
 from flexsat.progress import ProgressMode, progress
 from flexsat.report.results import (
+    CampaignResults,
     ImplementationResults,
     NotComputed,
     RunInfo,
     SimulationResults,
     StudyResults,
 )
+from flexsat.report.verdict import study_verdict
 from flexsat.study import Study
 
 __all__ = ["COMPARISON_POINTS", "run_study"]
@@ -66,6 +69,7 @@ def run_study(study: Study, *, progress_mode: ProgressMode = "auto") -> StudyRes
         ("gain, phase, delay and disk margins, EA", _margins),
         ("digital implementation: sampled loop, observer, margins, manoeuvre", _implementation),
         ("YT and LQR manoeuvres and mu-analysis (other processes)", _collect_comparisons),
+        ("Monte Carlo campaign, EA", functools.partial(_campaign, progress_mode=progress_mode)),
     ]
     # What each step leaves for the next ones, and for the results.
     found: dict[str, Any] = {}
@@ -86,7 +90,7 @@ def run_study(study: Study, *, progress_mode: ProgressMode = "auto") -> StudyRes
         if "pool" in found:
             found.pop("pool").close()
     sc = study.spacecraft
-    return StudyResults(
+    results = StudyResults(
         study=study,
         modal=found["modal"],
         design=found["design"],
@@ -110,7 +114,9 @@ def run_study(study: Study, *, progress_mode: ProgressMode = "auto") -> StudyRes
             elapsed_s=time.perf_counter() - started,
             step_s=timings,
         ),
+        campaign=found["campaign"],
     )
+    return dataclasses.replace(results, verdict=study_verdict(results))
 
 
 def _modal(study: Study, found: dict[str, Any]) -> None:
@@ -342,3 +348,35 @@ def _implementation(study: Study, found: dict[str, Any]) -> None:
     found["implementation"] = ImplementationResults(
         imp, sensors, loop, observer, margins, manoeuvre, metrics
     )
+
+
+def _campaign(study: Study, found: dict[str, Any], progress_mode: ProgressMode) -> None:
+    """The first :attr:`~flexsat.campaign.CampaignSettings.study_samples` samples of
+    ``[campaign]`` under the EA gain, in a folder that is thrown away: the report keeps their
+    summary (``flexsat campaign`` runs the whole campaign and keeps its dataset)."""
+    if study.campaign is None:
+        found["campaign"] = None
+        return
+    import tempfile
+
+    from flexsat.campaign import LocalExecutor, build_campaign, campaign_summary, run_campaign
+
+    summaries = []
+    try:
+        spec, settings = build_campaign(study.source, samples=study.campaign.study_samples)
+        with tempfile.TemporaryDirectory(prefix="flexsat-run-campaign-") as folder:
+            run_campaign(
+                spec,
+                folder,
+                executor=LocalExecutor(1),
+                progress_mode=progress_mode,
+                finish=lambda table, outcome: summaries.append(
+                    campaign_summary(table, outcome, settings)
+                ),
+            )
+    except InputError as error:
+        # The rest of the study stands; the verdict lists the campaign's requirement as not
+        # checked, the exit code says this part failed.
+        found["campaign"] = NotComputed("failed", str(error))
+        return
+    found["campaign"] = CampaignResults(study.campaign, summaries[0])

@@ -10,7 +10,7 @@ requirement whose result is not given is listed as "not checked by this command"
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
@@ -367,7 +367,7 @@ def _damping_rows(requirements: Requirements, design: Design | None) -> Iterable
 
 
 def _robustness_rows(
-    requirements: Requirements, robustness: RobustnessStudy | None
+    requirements: Requirements, robustness: RobustnessStudy | None, absent: str
 ) -> Iterable[RequirementResult]:
     wanted = [
         (key, getattr(requirements, key))
@@ -376,7 +376,7 @@ def _robustness_rows(
     ]
     for key, target in wanted:
         if robustness is None:
-            yield _unchecked(key, target, "", "no mu-analysis")
+            yield _unchecked(key, target, "", absent)
         elif key == "max_mu_rs":
             yield _result(
                 key,
@@ -444,14 +444,14 @@ def _margin_rows(
 
 
 def _campaign_rows(
-    requirements: Requirements, campaign: CampaignSummary | None
+    requirements: Requirements, campaign: CampaignSummary | None, absent: str
 ) -> Iterable[RequirementResult]:
     target = requirements.max_failure_probability
     if target is None:
         return
     key = "max_failure_probability"
     if campaign is None:
-        yield _unchecked(key, target, "", "no campaign")
+        yield _unchecked(key, target, "", absent)
     elif campaign.failure is None:
         yield _unchecked(key, target, "", "the campaign has no pass/fail column")
     else:
@@ -471,6 +471,7 @@ def check_requirements(
     robustness: RobustnessStudy | None = None,
     margins: LoopMargins | Sequence[LoopMargins] | None = None,
     campaign: CampaignSummary | None = None,
+    unavailable: Mapping[str, str] | None = None,
 ) -> Verdict:
     """Check every requirement on the results given; list the others as not checked.
 
@@ -493,6 +494,10 @@ def check_requirements(
         multiloop disk margin alpha, gain margin in dB and phase margin in deg).
     campaign : CampaignSummary, optional
         For ``max_failure_probability`` (the upper end of its confidence interval).
+    unavailable : mapping of str to str, optional
+        Why the robustness study (key ``"robustness"``) or the campaign (``"campaign"``) is
+        not given, e.g. ``"mu-analysis failed: ..."``: said in the ``checked_on`` of their
+        requirements instead of "no mu-analysis" / "no campaign".
 
     Returns
     -------
@@ -507,13 +512,14 @@ def check_requirements(
     >>> v.passed, v.requirements[0].checked_on
     (None, 'not checked by this command (no mu-analysis)')
     """
+    why = unavailable or {}
     rows = (
         *_axis_rows(requirements, manoeuvres),
         *_panel_and_wheel_rows(requirements, manoeuvres),
         *_damping_rows(requirements, design),
-        *_robustness_rows(requirements, robustness),
+        *_robustness_rows(requirements, robustness, why.get("robustness", "no mu-analysis")),
         *_margin_rows(requirements, margins),
-        *_campaign_rows(requirements, campaign),
+        *_campaign_rows(requirements, campaign, why.get("campaign", "no campaign")),
     )
     checked = [r.passed for r in rows if r.passed is not None]
     return Verdict(passed=all(checked) if checked else None, requirements=tuple(rows))

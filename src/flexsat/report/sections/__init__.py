@@ -8,6 +8,7 @@ and returns a :class:`~flexsat.report.document.Section`; the paper's published v
 """
 
 from flexsat.report.sections._common import paper_match
+from flexsat.report.sections.campaign import campaign_section
 from flexsat.report.sections.comparison import comparison_section, decoupling_section
 from flexsat.report.sections.design import design_section
 from flexsat.report.sections.glance import about_section, at_a_glance, what_holds
@@ -16,10 +17,12 @@ from flexsat.report.sections.manoeuvres import simulation_section
 from flexsat.report.sections.margins import margins_section
 from flexsat.report.sections.open_loop import open_loop_section
 from flexsat.report.sections.robustness import robustness_section
+from flexsat.report.sections.verdict import verdict_paragraph, verdict_section
 
 __all__ = [
     "about_section",
     "at_a_glance",
+    "campaign_section",
     "comparison_section",
     "decoupling_section",
     "design_section",
@@ -29,5 +32,7 @@ __all__ = [
     "paper_match",
     "robustness_section",
     "simulation_section",
+    "verdict_paragraph",
+    "verdict_section",
     "what_holds",
 ]

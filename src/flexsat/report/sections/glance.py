@@ -207,6 +207,16 @@ def at_a_glance(results: StudyResults, *, paper_study: bool = False) -> tuple[st
                 f"margin {format_cell(worst.delay_margin_s)} s ({worst.delay_margin_at})"
             )
         lines.append(line + " (section Implementation).")
+    campaign = results.campaign
+    if isinstance(campaign, NotComputed):
+        lines.append(f"Monte Carlo campaign: FAILED: {campaign.message}.")
+    elif campaign is not None and campaign.summary.failure is not None:
+        f = campaign.summary.failure
+        lines.append(
+            f"Monte Carlo campaign (EA gain, {f.samples:,} samples): failure probability "
+            f"{format_cell(f.estimate)}, {100 * f.confidence:.0f} % interval "
+            f"[{format_cell(f.low)}, {format_cell(f.high)}] (section Monte Carlo campaign)."
+        )
     return tuple(lines)
 
 
