@@ -90,8 +90,11 @@ def test_minisat_design_requested_against_obtained(run):
 def test_minisat_opening_paragraph_states_the_facts(run):
     markdown, _ = _text(run)
     results = run["results"]
-    # The first paragraph after the metadata list.
-    opening = markdown.split("\n\n")[2]
+    # The first paragraph after the metadata list: no [requirements], no verdict (said so);
+    # the facts follow.
+    first, opening = markdown.split("\n\n")[2:4]
+    assert first.startswith("No requirements were given")
+    assert results["verdict"] is None
     assert opening.startswith("What holds for 'minisat' and what does not")
     assert results["designs"]["ea"]["stable"] is True
     assert "The EA closed loop is stable" in opening

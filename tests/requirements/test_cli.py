@@ -140,13 +140,14 @@ def test_margins_fail_the_disk_margin_on_both_loops():
 
 
 def test_run_checks_its_own_results():
-    # flexsat run's results (2 min on paper.toml) as the parts cli/run.py reads: eosat's roll
-    # manoeuvre as the study flies it, its design, no mu-analysis, a loop without margins
+    # flexsat run's results (2 min on paper.toml) as the parts the study's verdict reads: eosat's
+    # roll manoeuvre as the study flies it, its design, no mu-analysis, a loop without margins,
+    # no comparison design, no campaign
     from types import SimpleNamespace
 
-    from flexsat.cli.run import _verdict
     from flexsat.design import design
     from flexsat.report.results import NotComputed
+    from flexsat.report.verdict import study_verdict
     from flexsat.sim import simulate
     from flexsat.study import load
 
@@ -169,12 +170,18 @@ def test_run_checks_its_own_results():
         margins=unstable,
         implementation=None,
         robustness=NotComputed("skipped", "the config has no [robustness] section"),
+        comparison=SimpleNamespace(designs={}),
+        robustness_comparison={},
+        campaign=None,
     )
-    rows = {r.name: r for r in _verdict(results).requirements}
+    rows = {r.name: r for r in study_verdict(results).ea.requirements}
     assert rows["roll.settling_time"].achieved == pytest.approx(37.4, abs=0.1)
     assert rows["roll.settling_time"].checked_on == "nonlinear saturated roll slew"
     assert rows["pitch.settling_time"].passed is None
-    assert rows["max_mu_rs"].checked_on == "not checked by this command (no mu-analysis)"
+    assert rows["max_mu_rs"].checked_on == (
+        "not checked by this command (mu-analysis skipped: the config has no [robustness] "
+        "section)"
+    )
     assert rows["min_disk_margin"].passed is False
 
 
