@@ -233,7 +233,7 @@ def test_campaign_section_with_campaign(run):
     tables = results["tables"]
     by_requirement = tables["campaign-requirements"]["rows"]
     assert [row[0] for row in by_requirement] == list(campaign["worst_by_requirement"])
-    for name, metric, limit, _unit, failures, _index, value, by in by_requirement:
+    for name, _metric, limit, _unit, failures, _index, value, by in by_requirement:
         if failures:
             assert by > 0
             assert by == pytest.approx(abs(value - limit)) or math.isinf(by), name
