@@ -64,6 +64,25 @@ def test_parse_campaign_reads_the_section() -> None:
     assert settings.requirements == Requirements(min_attitude_damping=0.5, min_panel_damping=0.005)
 
 
+def test_report_samples_caps_the_study_not_the_campaign(tmp_path) -> None:
+    # flexsat run's report runs min(samples, report_samples); default by what is computed
+    assert parse_campaign(SECTION).study_samples == 50
+    big = {**SECTION, "samples": 20_000}
+    assert parse_campaign(big).study_samples == 10_000
+    assert (
+        parse_campaign({**big, "compute": "manoeuvre", "requirements": {}}).study_samples == 2_000
+    )
+    assert parse_campaign({**big, "report_samples": 300}).study_samples == 300
+    assert parse_campaign({**SECTION, "report_samples": 300}).study_samples == 50
+    # and it is not part of the campaign's identity: a folder stays resumable
+    from flexsat.campaign import build_campaign
+
+    text = (EXAMPLES / "minisat.toml").read_text()
+    capped = tmp_path / "capped.toml"
+    capped.write_text(text.replace("samples = 10000", "samples = 10000\nreport_samples = 7", 1))
+    assert build_campaign(capped)[0].hash == build_campaign(EXAMPLES / "minisat.toml")[0].hash
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [
@@ -83,6 +102,7 @@ def test_parse_campaign_reads_the_section() -> None:
         ),
         ({"requirements": {"min_attitude_damping": 2.0}}, r"must be at most 1"),
         ({"spread": 1}, r"campaign\.spread = 1: unknown key"),
+        ({"report_samples": 0}, r"campaign\.report_samples = 0: must be at least 1"),
     ],
 )
 def test_parse_campaign_errors_name_key_and_value(change, message) -> None:

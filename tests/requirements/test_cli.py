@@ -179,8 +179,7 @@ def test_run_checks_its_own_results():
     assert rows["roll.settling_time"].checked_on == "nonlinear saturated roll slew"
     assert rows["pitch.settling_time"].passed is None
     assert rows["max_mu_rs"].checked_on == (
-        "not checked by this command (mu-analysis skipped: the config has no [robustness] "
-        "section)"
+        "not checked by this command (mu-analysis skipped: the config has no [robustness] section)"
     )
     assert rows["min_disk_margin"].passed is False
 

@@ -73,15 +73,17 @@ def _unchecked_why(checked_on: str) -> str:
 
 
 def _failure(row: RequirementResult, repeated: bool) -> str:
-    """E.g. ``roll settling time (62.3 s > 12 s)``."""
-    where = f" on the {row.checked_on}" if repeated else ""
+    """E.g. ``roll settling time (62.3 s > 12 s)``; where it was checked too when the same
+    requirement fails on several results (``repeated``)."""
     target = _value(row.target, row.unit)
     if row.achieved is None:
-        return f"{_words(row)}{where} ({_why(row.checked_on)}; target {target})"
-    if isinstance(row.target, str):
-        return f"{_words(row)}{where} ({_value(row.achieved, row.unit)}, target {target})"
-    sign = "<" if _lower(row) else ">"
-    return f"{_words(row)}{where} ({_value(row.achieved, row.unit)} {sign} {target})"
+        value = f"{_why(row.checked_on)}; target {target}"
+    elif isinstance(row.target, str):
+        value = f"{_value(row.achieved, row.unit)}, target {target}"
+    else:
+        value = f"{_value(row.achieved, row.unit)} {'<' if _lower(row) else '>'} {target}"
+    where = f"; {row.checked_on}" if repeated else ""
+    return f"{_words(row)} ({value}{where})"
 
 
 def _listed(parts: list[str]) -> str:
