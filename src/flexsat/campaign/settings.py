@@ -49,8 +49,9 @@ DEFAULT_CHUNK_SIZE = {"eigenvalues": 5_000, "manoeuvre": 500}
 
 DEFAULT_REPORT_SAMPLES = {"eigenvalues": 10_000, "manoeuvre": 2_000}
 """Samples of the campaign that ``flexsat run`` puts in its report when ``[campaign]
-report_samples`` does not say: about 5 s each on two cores (eosat's 10,000 eigenvalue samples
-take 18 s, paper's 10,000 manoeuvres about 15 min); ``flexsat campaign`` runs all ``samples``."""
+report_samples`` does not say. Measured in the study (one process, idle machine): eosat's
+10,000 eigenvalue samples 2.1 s, paper's 2,000 manoeuvres 5.8 s (all 10,000: 19.9 s, twice that
+on a loaded machine); ``flexsat campaign`` runs all ``samples``."""
 
 
 @dataclass(frozen=True)
