@@ -123,7 +123,7 @@ def test_opening_paragraph_names_the_failed_requirements_with_values(tight):
         "The EA design meets 2 of 4 requirements checked; it fails "
         f"roll overshoot ({format_cell(overshoot)} &gt; 0.044) and "
         f"pitch settling time ({format_cell(settling)} s &gt; 110 s); not checked: "
-        "robust stability (mu) (mu-analysis failed: "
+        "robust stability mu (mu-analysis failed: "
     )
     assert "campaign failure probability (no [campaign] section)" in opening
     # not a conclusion of "stable" while requirements fail

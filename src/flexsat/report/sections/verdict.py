@@ -24,9 +24,9 @@ _WORDS = {
     "min_damping": "panel damping",
     "wheel_margin.torque": "wheel torque",
     "wheel_margin.momentum": "wheel momentum",
-    "max_mu_rs": "robust stability (mu)",
+    "max_mu_rs": "robust stability mu",
     "min_stability_margin": "robust stability margin",
-    "max_mu_rp": "robust performance (mu)",
+    "max_mu_rp": "robust performance mu",
     "min_disk_margin": "disk margin",
     "min_gain_margin_db": "gain margin",
     "min_phase_margin_deg": "phase margin",
@@ -116,8 +116,8 @@ def verdict_paragraph(verdict: StudyVerdict | None) -> str:
     Returns
     -------
     str
-        E.g. "Meets 3 of 5 requirements checked; fails robust stability (mu) (1.056 > 1) and
-        roll settling time (62.3 s > 12 s). ...".
+        E.g. "The EA design meets 3 of 5 requirements checked; it fails robust stability mu
+        (1.056 > 1) and roll settling time (62.3 s > 12 s). ...".
     """
     if verdict is None:
         return NO_REQUIREMENTS
