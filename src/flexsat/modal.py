@@ -9,7 +9,10 @@ the others are ``"bending"`` modes, named ``"bending <k>"`` or ``"torsion <k>"``
 dominant panel mode index k, with ``"symmetric"`` (both panels' coordinates in phase, the
 hub-coupled mode) or ``"antisymmetric"`` (in anti-phase, the hub at rest: the clamped panel
 frequency) when there are two panels. Panel coordinates follow the names of
-:func:`flexsat.spacecraft.assemble.coordinates` (``q<i>``, ``r<i>``, ``q<i>_<k>``, ...).
+:func:`flexsat.spacecraft.assemble.coordinates` (``q<i>``, ``r<i>``, ``q<i>_<k>``, ...). A mode
+held mostly by an appendage's coordinates (``antenna.mode2``) is named after it
+(``"antenna mode 2"``), or after a pair of appendages (``"left/right bending 1 symmetric"``)
+when the same coordinate of a second one holds a comparable share.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ GROUPS = COORDINATE_KINDS
 """Coordinate groups, the columns of :attr:`ModalAnalysis.coupling` (the coordinate kinds)."""
 
 _PANEL_NAME = re.compile(r"^[qr](\d+)(?:_(\d+))?$")
+_APPENDAGE_NAME = re.compile(r"^(\w+)\.(mode|bending|torsion)(\d+)$")
 
 
 @dataclass(frozen=True, eq=False)
@@ -329,6 +333,15 @@ def _name(
     if group in AXES:
         return group, "orbital"
     members = [i for i, k in enumerate(kinds) if k == group]
+    appendage = {i: _APPENDAGE_NAME.match(coordinates[i]) for i in members}
+    owners: dict[str, float] = {}
+    for i in members:
+        owner = appendage[i].group(1) if appendage[i] else ""
+        owners[owner] = owners.get(owner, 0.0) + energy[i]
+    owner = max(owners, key=lambda o: owners[o])
+    if owner:
+        return _appendage_mode_name(energy, members, appendage, owner, position), "bending"
+    members = [i for i in members if not appendage[i]]
     # Mode index k of each panel coordinate: from its name, else its order within the panel.
     index: dict[int, tuple[str, int]] = {}
     counters: dict[str, int] = {}
@@ -350,6 +363,41 @@ def _name(
         phase = (position[first] * np.conj(position[second])).real
         name += " symmetric" if phase > 0 else " antisymmetric"
     return name, "bending"
+
+
+# A mode's share that makes a second appendage's coordinate part of its name (a pair's mode).
+_PAIR_SHARE = 0.2
+
+
+def _appendage_mode_name(
+    energy: np.ndarray,
+    members: list[int],
+    appendage: dict[int, re.Match | None],
+    owner: str,
+    position: np.ndarray,
+) -> str:
+    """``"<appendage> <label>"`` of the appendage coordinate holding most of the mode, e.g.
+    ``"antenna mode 2"``; ``"<a>/<b> <label> symmetric"`` when a second appendage's coordinate
+    of the same label holds a comparable share."""
+    own = [i for i in members if appendage[i] and appendage[i].group(1) == owner]
+    top = max(own, key=lambda i: energy[i])
+    label = (appendage[top].group(2), appendage[top].group(3))
+    total = sum(energy[i] for i in members)
+    partners = [
+        i
+        for i in members
+        if appendage[i]
+        and appendage[i].group(1) != owner
+        and (appendage[i].group(2), appendage[i].group(3)) == label
+        and energy[i] >= _PAIR_SHARE * total
+    ]
+    text = f"{label[0]} {label[1]}"
+    if len(partners) == 1:
+        other = partners[0]
+        pair = "/".join(sorted((owner, appendage[other].group(1))))
+        phase = (position[top] * np.conj(position[other])).real
+        return f"{pair} {text} {'symmetric' if phase > 0 else 'antisymmetric'}"
+    return f"{owner} {text}"
 
 
 def _assign_orbital(found: list[Mode]) -> list[Mode]:

@@ -6,7 +6,9 @@ One definition each, imported wherever an axis, a kind of coordinate or a wheel 
 
 from __future__ import annotations
 
-__all__ = ["AXES", "COORDINATE_KINDS", "FLEXIBLE_KINDS", "INPUT_NAMES"]
+from collections.abc import Sequence
+
+__all__ = ["AXES", "COORDINATE_KINDS", "FLEXIBLE_KINDS", "INPUT_NAMES", "signal_names"]
 
 AXES: tuple[str, str, str] = ("roll", "pitch", "yaw")
 """The attitude axes (about body x, y, z), in the order of the attitude coordinates and of the
@@ -20,3 +22,21 @@ COORDINATE_KINDS: tuple[str, ...] = (*AXES, *FLEXIBLE_KINDS)
 
 INPUT_NAMES: tuple[str, str, str] = ("Tx", "Ty", "Tz")
 """The control inputs: wheel torques about body x, y, z, N m."""
+
+
+def signal_names(names: Sequence[str]) -> list[str]:
+    """Coordinate or state names as python-control signal labels.
+
+    python-control refuses a ``'.'`` in a signal name; the appendages' coordinates carry one
+    (``antenna.mode1``), shown there as ``':'`` (``antenna:mode1``). Other names are unchanged.
+
+    Parameters
+    ----------
+    names : sequence of str
+        E.g. ``Spacecraft.state_names``.
+
+    Returns
+    -------
+    list of str
+    """
+    return [name.replace(".", ":") for name in names]

@@ -10,7 +10,7 @@ import numpy as np
 
 from flexsat.design.options import DesignOptions
 from flexsat.ea import Assignment
-from flexsat.names import INPUT_NAMES
+from flexsat.names import INPUT_NAMES, signal_names
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -252,7 +252,7 @@ class Design:
         """
         import control
 
-        inputs = list(self.state_names)
+        inputs = signal_names(self.state_names)
         n = len(inputs)
         if self.integral_gain is None:
             return control.ss(
@@ -298,8 +298,8 @@ class Design:
         size = a.shape[0]
         return control.ss(
             a + b @ k, b, np.eye(n, size), np.zeros((n, 3)),
-            inputs=list(INPUT_NAMES), outputs=list(self.state_names),
-            states=[*self.state_names, *self.integrator_names],
+            inputs=list(INPUT_NAMES), outputs=signal_names(self.state_names),
+            states=signal_names([*self.state_names, *self.integrator_names]),
             name=f"{self.name} closed loop",
         )  # fmt: skip
 

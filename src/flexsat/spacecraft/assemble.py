@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike
 
 from flexsat.errors import InputError
 from flexsat.names import AXES
+from flexsat.spacecraft.appendages import appendage_blocks
 from flexsat.spacecraft.modes import mode_integrals
 from flexsat.spacecraft.parameters import apply_samples
 from flexsat.spacecraft.params import SpacecraftParams
@@ -126,6 +127,8 @@ def coordinates(params: SpacecraftParams) -> tuple[tuple[str, ...], tuple[str, .
 
     Panel ``i`` (1-based, config order) has bending coordinates ``q<i>`` and torsion ``r<i>``
     (the paper's names) when it has one mode of the kind, ``q<i>_<k>`` / ``r<i>_<k>`` otherwise.
+    The appendages' coordinates follow, ``<name>.mode<k>`` (modal) or ``<name>.bending<k>``,
+    ``<name>.torsion<k>`` (beams).
 
     Returns
     -------
@@ -144,6 +147,9 @@ def coordinates(params: SpacecraftParams) -> tuple[tuple[str, ...], tuple[str, .
             for k in range(1, count + 1):
                 names.append(f"{letter}{i}" if count == 1 else f"{letter}{i}_{k}")
                 kinds.append(kind)
+    for appendage in params.appendages:
+        names += appendage.coordinates
+        kinds += appendage.kinds
     return tuple(names), tuple(kinds)
 
 
@@ -186,6 +192,7 @@ def parts(params: SpacecraftParams, samples: Mapping[str, ArrayLike] | None = No
     # Total principal inertias: the hub's, plus each panel's below.
     total = [value(inertia) for inertia in params.hub.inertia]
     nf = sum(p.bending_modes + p.torsion_modes for p in params.panels)
+    nf += sum(a.n_modes for a in params.appendages)
     coupling = np.zeros((*shape, 3, nf))
     flex_mass = np.zeros((*shape, nf, nf))
     flex_damping = np.zeros((*shape, nf, nf))
@@ -231,6 +238,15 @@ def parts(params: SpacecraftParams, samples: Mapping[str, ArrayLike] | None = No
     inertia = np.zeros((*shape, 3, 3))
     for i in range(3):
         inertia[..., i, i] = total[i]
+    for appendage in params.appendages:
+        blocks = appendage_blocks(appendage)
+        index = np.arange(offset, offset + appendage.n_modes)
+        inertia = inertia + blocks.inertia
+        coupling[..., :, index] = blocks.coupling
+        flex_mass[..., index, index] = blocks.mass
+        flex_damping[..., index, index] = blocks.damping
+        flex_stiffness[..., index, index] = blocks.stiffness
+        offset += appendage.n_modes
     return Parts(
         rate=rate,
         inertia=inertia,

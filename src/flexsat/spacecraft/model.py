@@ -10,7 +10,7 @@ import control
 import numpy as np
 from numpy.typing import ArrayLike
 
-from flexsat.names import INPUT_NAMES
+from flexsat.names import INPUT_NAMES, signal_names
 from flexsat.spacecraft.assemble import (
     Matrices,
     coordinates,
@@ -132,8 +132,9 @@ class Spacecraft:
         -------
         control.StateSpace
             A, B as the paper's eq. 25, C = I, D = 0; states and outputs named
-            :attr:`state_names`, inputs :attr:`input_names`. Equal to the Jacobian of
-            :meth:`dynamics` at the origin.
+            :attr:`state_names` (an appendage's ``'.'`` shown as ``':'``,
+            :func:`flexsat.names.signal_names`), inputs :attr:`input_names`. Equal to the
+            Jacobian of :meth:`dynamics` at the origin.
 
         Examples
         --------
@@ -150,9 +151,9 @@ class Spacecraft:
             b,
             np.eye(n),
             np.zeros((n, 3)),
-            states=list(self.state_names),
+            states=signal_names(self.state_names),
             inputs=list(self.input_names),
-            outputs=list(self.state_names),
+            outputs=signal_names(self.state_names),
             # python-control refuses a '.' in a system name; the spacecraft's name is any
             # TOML string (issue 12, item 8), so the system gets it with '.' shown as '_'.
             name=self.name.replace(".", "_"),

@@ -29,6 +29,7 @@ from flexsat.config import (
 )
 from flexsat.errors import ConfigError
 from flexsat.names import AXES, FLEXIBLE_KINDS
+from flexsat.spacecraft.appendages import Appendage, appendages_from_config
 from flexsat.spacecraft.modes import MAX_MODES
 from flexsat.spacecraft.wheels import WheelArray, wheels_from_config
 
@@ -232,6 +233,9 @@ class SpacecraftParams:
         The hub (None for a ``[structure]`` model).
     panels : tuple of PanelParams
         Zero or more panels (empty for a rigid spacecraft or a ``[structure]`` model).
+    appendages : tuple of Appendage
+        Appendages given by their clamped modes or as beams along any axis
+        (``[[appendages]]``, :mod:`flexsat.spacecraft.appendages`), after the panels.
     wheels : WheelArray or None
         The reaction wheels (``flexsat.spacecraft.wheels``), if given.
     calibration : Calibration or None
@@ -247,6 +251,7 @@ class SpacecraftParams:
     wheels: WheelArray | None = None
     calibration: Calibration | None = None
     structure: StructureParams | None = None
+    appendages: tuple[Appendage, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -302,7 +307,16 @@ def read_config(path: str | Path) -> Config:
     return parse_config(document, source=str(path), default_name=path.stem)
 
 
-_SPACECRAFT_KEYS = ("name", "hub", "orbit", "panels", "wheels", "calibration", "structure")
+_SPACECRAFT_KEYS = (
+    "name",
+    "hub",
+    "orbit",
+    "panels",
+    "appendages",
+    "wheels",
+    "calibration",
+    "structure",
+)
 
 STUDY_KEYS = ("reproduces",)
 """Top-level keys that are not the spacecraft's and not sections: read by :func:`flexsat.study.load`
@@ -337,10 +351,13 @@ def parse_config(
     if "calibration" in document:
         calibration = _calibration(take_table(document, "calibration", source=source), source)
     if "structure" in document:
-        for key in ("hub", "panels"):
+        for key in ("hub", "panels", "appendages"):
             if key in document:
                 raise ConfigError(
-                    key, None, "give either [structure] or [hub] and [[panels]], not both", source
+                    key,
+                    None,
+                    "give either [structure] or [hub] with [[panels]] / [[appendages]], not both",
+                    source,
                 )
         structure = _structure(take_table(document, "structure", source=source), source)
         params = SpacecraftParams(
@@ -349,8 +366,17 @@ def parse_config(
     else:
         hub = _hub(take_table(document, "hub", source=source), source)
         panels = _panels(document.get("panels", []), hub, source)
+        appendages = ()
+        if "appendages" in document:
+            appendages = appendages_from_config(document["appendages"], source)
         params = SpacecraftParams(
-            name=name, orbit=orbit, hub=hub, panels=panels, wheels=wheels, calibration=calibration
+            name=name,
+            orbit=orbit,
+            hub=hub,
+            panels=panels,
+            wheels=wheels,
+            calibration=calibration,
+            appendages=appendages,
         )
     # Other owners validate their sections' contents; here only that each is a table.
     sections = {
