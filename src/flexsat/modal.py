@@ -18,15 +18,15 @@ when the same coordinate of a second one holds a comparable share.
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from flexsat.errors import InputError
-from flexsat.names import AXES, COORDINATE_KINDS
+from flexsat.names import AXES, COORDINATE_KINDS, PARTICIPATION_ROWS
 
 if TYPE_CHECKING:
     import control
@@ -113,6 +113,11 @@ class ModalAnalysis:
         What an output must say about the model (None for a physical model).
     name : str
         The system's name.
+    retained : mapping of str to tuple of 6 float
+        Per appendage of the model, the share of its rigid mass and inertia (along Tx, Ty, Tz,
+        Rx, Ry, Rz of its own axes) that its retained modes carry
+        (:func:`flexsat.spacecraft.appendages.effective_mass_fractions`); empty without
+        appendages.
     """
 
     modes: tuple[Mode, ...]
@@ -121,6 +126,7 @@ class ModalAnalysis:
     effective: bool = False
     note: str | None = None
     name: str = ""
+    retained: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
 
     def mode(self, name: str) -> Mode:
         """The mode called ``name``.
@@ -173,6 +179,11 @@ class ModalAnalysis:
         }
         if self.note:
             document["note"] = self.note
+        if self.retained:
+            document["retained_effective_mass"] = {
+                "directions": list(PARTICIPATION_ROWS),
+                "appendages": {name: list(v) for name, v in self.retained.items()},
+            }
         return document
 
     def table(self) -> str:
@@ -197,6 +208,13 @@ class ModalAnalysis:
             for row in rows
         ]
         lines.insert(1, "  ".join("-" * w for w in widths))
+        if self.retained:
+            lines.append("")
+            lines.append("Effective mass of the retained modes: share of each appendage's rigid")
+            lines.append("mass and inertia about its interface, along its own axes")
+            lines.append("  " + "".join(f"{d:>8}" for d in ("", *PARTICIPATION_ROWS)))
+            for name, shares in self.retained.items():
+                lines.append(f"  {name:>8}" + "".join(f"{v:8.1%}" for v in shares))
         if self.note:
             lines.append("")
             lines.append(f"Note: {self.note}.")
@@ -463,6 +481,7 @@ def analyse(
     27.7
     """
     from flexsat.spacecraft import Spacecraft
+    from flexsat.spacecraft.appendages import effective_mass_fractions
 
     if isinstance(system, Spacecraft):
         a, _ = system.state_matrices()
@@ -475,6 +494,10 @@ def analyse(
             effective=system.effective,
             note=system.note,
             name=system.name,
+            retained={
+                a.name: tuple(float(v) for v in effective_mass_fractions(a))
+                for a in system.params.appendages
+            },
         )
     names = list(system.state_labels)
     if coordinate_kinds is None:

@@ -8,7 +8,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["AXES", "COORDINATE_KINDS", "FLEXIBLE_KINDS", "INPUT_NAMES", "signal_names"]
+__all__ = [
+    "AXES",
+    "COORDINATE_KINDS",
+    "FLEXIBLE_KINDS",
+    "INPUT_NAMES",
+    "PARTICIPATION_ROWS",
+    "signal_names",
+]
 
 AXES: tuple[str, str, str] = ("roll", "pitch", "yaw")
 """The attitude axes (about body x, y, z), in the order of the attitude coordinates and of the
@@ -22,6 +29,10 @@ COORDINATE_KINDS: tuple[str, ...] = (*AXES, *FLEXIBLE_KINDS)
 
 INPUT_NAMES: tuple[str, str, str] = ("Tx", "Ty", "Tz")
 """The control inputs: wheel torques about body x, y, z, N m."""
+
+PARTICIPATION_ROWS: tuple[str, ...] = ("Tx", "Ty", "Tz", "Rx", "Ry", "Rz")
+"""Rows of an appendage's participation factors and effective masses: translation along, then
+rotation about, the appendage's x, y, z axes."""
 
 
 def signal_names(names: Sequence[str]) -> list[str]:

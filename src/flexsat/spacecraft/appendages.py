@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from flexsat.config import (
     reject_unknown,
@@ -50,13 +51,12 @@ from flexsat.config import (
     take_str,
 )
 from flexsat.errors import ConfigError
-from flexsat.names import FLEXIBLE_KINDS
+from flexsat.names import FLEXIBLE_KINDS, PARTICIPATION_ROWS
 from flexsat.spacecraft.modal_files import FORMATS, ModalData, read_modal_data
 from flexsat.spacecraft.modes import MAX_MODES, mode_integrals
 
 __all__ = [
     "APPENDAGE_KINDS",
-    "PARTICIPATION_ROWS",
     "Appendage",
     "AppendageBlocks",
     "appendage_blocks",
@@ -69,9 +69,6 @@ __all__ = [
 
 APPENDAGE_KINDS = ("modal", "beam")
 """The kinds of ``[[appendages]]``: modal data (``"modal"``) or a uniform beam (``"beam"``)."""
-
-PARTICIPATION_ROWS = ("Tx", "Ty", "Tz", "Rx", "Ry", "Rz")
-"""Rows of the participation factors: translation, then rotation, along the appendage's axes."""
 
 MAX_APPENDAGE_MODES = 100
 """Largest number of modes of one appendage."""
@@ -95,8 +92,9 @@ class Appendage:
         The interface point in body axes from the hub's centre, m.
     orientation : ndarray, shape (3, 3)
         Appendage axes in body axes at drive angle 0 (columns x, y, z): ``v_body = R v_app``.
-    angle : float
-        Solar-array drive angle about the appendage's x axis, rad.
+    angle : float or ndarray
+        Solar-array drive angle about the appendage's x axis, rad (an array of samples in the
+        batch assembly, parameter ``<name>.angle`` in degrees).
     mass : float
         Total mass, kg.
     centre_of_mass : ndarray, shape (3,)
@@ -121,7 +119,7 @@ class Appendage:
     kind: str
     interface: np.ndarray
     orientation: np.ndarray
-    angle: float
+    angle: float | np.ndarray
     mass: float
     centre_of_mass: np.ndarray
     inertia: np.ndarray
@@ -169,18 +167,30 @@ class AppendageBlocks:
     stiffness: np.ndarray
 
 
-def axis_rotation(axis: int, angle: float) -> np.ndarray:
-    """Rotation matrix of ``angle`` (rad) about coordinate axis ``axis`` (0, 1, 2 for x, y, z)."""
-    c, s = math.cos(angle), math.sin(angle)
+def axis_rotation(axis: int, angle: ArrayLike) -> np.ndarray:
+    """Rotation matrices of ``angle`` (rad, any shape) about coordinate axis ``axis`` (0, 1, 2).
+
+    Returns
+    -------
+    ndarray, shape (*angle.shape, 3, 3)
+    """
+    angle = np.asarray(angle, dtype=float)
+    c, s = np.cos(angle), np.sin(angle)
     i, j = (axis + 1) % 3, (axis + 2) % 3
-    r = np.eye(3)
-    r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
+    r = np.zeros((*angle.shape, 3, 3))
+    r[..., axis, axis] = 1.0
+    r[..., i, i], r[..., i, j], r[..., j, i], r[..., j, j] = c, -s, s, c
     return r
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
-    x, y, z = v
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    """Cross-product matrices of vectors (..., 3), shape (..., 3, 3)."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    zero = np.zeros_like(x)
+    return np.stack(
+        [np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)],
+        -2,
+    )
 
 
 def appendage_blocks(appendage: Appendage) -> AppendageBlocks:
@@ -189,6 +199,8 @@ def appendage_blocks(appendage: Appendage) -> AppendageBlocks:
     Parameters
     ----------
     appendage : Appendage
+        Its ``angle`` may be an array of sampled drive angles (rad): the inertia and coupling
+        then carry its shape as leading axes.
 
     Returns
     -------
@@ -197,7 +209,9 @@ def appendage_blocks(appendage: Appendage) -> AppendageBlocks:
     a = appendage
     r = a.attitude
     p = a.interface + r @ a.centre_of_mass
-    inertia = r @ a.inertia @ r.T + a.mass * (float(p @ p) * np.eye(3) - np.outer(p, p))
+    distance = np.einsum("...i,...i->...", p, p)[..., None, None]
+    outer = p[..., :, None] * p[..., None, :]
+    inertia = r @ a.inertia @ np.swapaxes(r, -1, -2) + a.mass * (distance * np.eye(3) - outer)
     translation = r @ a.participation[:3]
     coupling = r @ a.participation[3:] + _skew(a.interface) @ translation
     omega = a.frequencies
@@ -243,12 +257,15 @@ def effective_mass_fractions(appendage: Appendage) -> np.ndarray:
     Returns
     -------
     ndarray, shape (6,)
-        ``diag(L M^-1 L^T) / diag(M_rigid)`` along :data:`PARAMETERS_ROWS`: 1 when the modes
-        hold all of it; 1 minus the entry is what the truncated modes miss.
+        ``diag(L M^-1 L^T) / diag(M_rigid)`` along :data:`flexsat.names.PARTICIPATION_ROWS`:
+        1 when the modes hold all of it; 1 minus the entry is what the truncated modes miss
+        (NaN along a direction without rigid mass).
     """
     m_rigid = rigid_mass_matrix(appendage.mass, appendage.centre_of_mass, appendage.inertia)
     effective = (appendage.participation / appendage.modal_masses) @ appendage.participation.T
-    return np.diagonal(effective) / np.diagonal(m_rigid)
+    rigid = np.diagonal(m_rigid)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(rigid > 0, np.diagonal(effective) / rigid, np.nan)
 
 
 def _check_effective_mass(appendage: Appendage, path: str, source: str | None) -> None:

@@ -34,14 +34,14 @@ import numpy as np
 
 from flexsat.config import read_toml, take_floats
 from flexsat.errors import ConfigError
-from flexsat.names import FLEXIBLE_KINDS
+from flexsat.names import FLEXIBLE_KINDS, PARTICIPATION_ROWS
 
 __all__ = ["FORMATS", "ModalData", "read_modal_data"]
 
 FORMATS = ("toml", "csv", "42", "f06")
 """The modal data file formats."""
 
-_ROWS = ("Tx", "Ty", "Tz", "Rx", "Ry", "Rz")
+_ROWS = PARTICIPATION_ROWS
 
 
 @dataclass(frozen=True, eq=False)

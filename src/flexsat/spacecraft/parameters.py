@@ -8,12 +8,14 @@ one :func:`register` call: its setter writes the value into the model's paramete
 or an array of samples that the batch assembly broadcasts), so nothing else needs to know it.
 
 ``panels.*`` parameters set every panel together; their nominal value exists when all panels
-agree.
+agree. ``<appendage>.angle`` (degrees) is the drive angle of the appendage of that name, for any
+appendage of ``[[appendages]]``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -105,7 +107,7 @@ class _View(Mapping[str, Any]):
         self._item = item
 
     def __getitem__(self, name: str) -> Any:
-        return self._item(_REGISTRY[name])
+        return self._item(_lookup(name))
 
     def __iter__(self) -> Iterator[str]:
         return iter(_REGISTRY)
@@ -117,8 +119,45 @@ class _View(Mapping[str, Any]):
         return repr(dict(self))
 
 
+_ANGLE = re.compile(r"^(\w+)\.angle$")
+
+
+def _lookup(name: str) -> Parameter:
+    """The registered parameter, or one of the family ``<appendage>.angle``; KeyError if none."""
+    if name in _REGISTRY:
+        return _REGISTRY[name]
+    match = _ANGLE.match(name)
+    if match is None:
+        raise KeyError(name)
+    return Parameter(name, "deg", *_drive_angle(match.group(1)), zero_allowed=True)
+
+
+def _drive_angle(appendage: str) -> tuple[Callable, Callable]:
+    name = f"{appendage}.angle"
+
+    def index(params: SpacecraftParams) -> int:
+        for i, a in enumerate(params.appendages):
+            if a.name == appendage:
+                return i
+        known = ", ".join(a.name for a in params.appendages) or "none"
+        raise InputError(f"{name}: this model has no appendage {appendage!r} (appendages: {known})")
+
+    def get(params: SpacecraftParams) -> float:
+        return float(np.degrees(params.appendages[index(params)].angle))
+
+    def set_(params: SpacecraftParams, value: Any) -> SpacecraftParams:
+        i = index(params)
+        changed = list(params.appendages)
+        changed[i] = dataclasses.replace(changed[i], angle=np.radians(value))
+        return dataclasses.replace(params, appendages=tuple(changed))
+
+    return get, set_
+
+
 REGISTRY: Mapping[str, Parameter] = _View(lambda p: p)
-"""Every registered parameter, by name (read-only; add with :func:`register`)."""
+"""Every registered parameter, by name (read-only; add with :func:`register`). Besides the
+registered ones (its keys), it resolves the family ``<appendage>.angle``: the solar-array drive
+angle of the appendage of that name, in degrees (``antenna.angle``)."""
 
 PARAMETERS: Mapping[str, str] = _View(lambda p: p.unit)
 """Every registered parameter's unit, by name (read-only)."""
@@ -177,7 +216,7 @@ def parameter(name: str) -> Parameter:
         For an unknown name, listing the known ones.
     """
     try:
-        return _REGISTRY[name]
+        return _lookup(name)
     except KeyError:
         known = ", ".join(_REGISTRY)
         raise InputError(f"{name}: unknown parameter (known: {known})") from None
@@ -204,10 +243,11 @@ def perturb(params: SpacecraftParams, changes: Mapping[str, float]) -> Spacecraf
         For an unknown name, a value out of range, or a parameter the model does not have.
     """
     for name, value in changes.items():
-        if name not in _REGISTRY:
+        try:
+            entry = _lookup(name)
+        except KeyError:
             known = ", ".join(_REGISTRY)
-            raise InputError(f"{name} = {value!r}: unknown parameter (known: {known})")
-        entry = _REGISTRY[name]
+            raise InputError(f"{name} = {value!r}: unknown parameter (known: {known})") from None
         value = float(entry.validate(float(value)))
         params = entry.set(params, value)
         if entry.check is not None:
@@ -248,7 +288,7 @@ def apply_samples(
     }
     shape = np.broadcast_shapes(*(a.shape for a in arrays.values())) if arrays else ()
     for name, values in arrays.items():
-        params = _REGISTRY[name].set(params, values)
+        params = _lookup(name).set(params, values)
     return params, shape
 
 
