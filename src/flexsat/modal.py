@@ -33,7 +33,7 @@ if TYPE_CHECKING:
 
     from flexsat.spacecraft import Spacecraft
 
-__all__ = ["GROUPS", "ModalAnalysis", "Mode", "analyse", "modes"]
+__all__ = ["GROUPS", "ModalAnalysis", "ModalSweep", "Mode", "analyse", "modes", "sweep"]
 
 GROUPS = COORDINATE_KINDS
 """Coordinate groups, the columns of :attr:`ModalAnalysis.coupling` (the coordinate kinds)."""
@@ -517,3 +517,134 @@ def _kind_from_name(name: str) -> str:
     raise InputError(
         f"state {name!r}: cannot tell its coordinate kind from its name; pass coordinate_kinds"
     )
+
+
+@dataclass(frozen=True, eq=False)
+class ModalSweep:
+    """The open-loop modes over the values of one parameter (e.g. a solar-array drive angle).
+
+    Attributes
+    ----------
+    parameter : str
+        The swept parameter, e.g. ``"array_left.angle"``.
+    unit : str
+        Its unit (``"deg"`` for a drive angle).
+    values : ndarray, shape (n_values,)
+        The values swept.
+    analyses : tuple of ModalAnalysis
+        The modal analysis at each value.
+    """
+
+    parameter: str
+    unit: str
+    values: np.ndarray
+    analyses: tuple[ModalAnalysis, ...]
+
+    @property
+    def flexible_frequencies(self) -> np.ndarray:
+        """Natural frequencies of the flexible modes by rank, rad/s, shape (n_values, n_flexible).
+
+        Column j is the j-th lowest flexible mode at each value (modes can swap names as they
+        move; ranks cannot).
+        """
+        return np.array(
+            [
+                sorted(m.natural_frequency for m in a.modes if m.kind != "orbital")
+                for a in self.analyses
+            ]
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: ``{"parameter", "unit", "values", "flexible_frequencies", "points"}``."""
+        return {
+            "parameter": self.parameter,
+            "unit": self.unit,
+            "values": self.values.tolist(),
+            "flexible_frequencies": self.flexible_frequencies.tolist(),
+            "points": [a.as_dict() for a in self.analyses],
+        }
+
+    def table(self) -> str:
+        """Flexible natural frequencies (rad/s) by rank, one row per value (plain text)."""
+        frequencies = self.flexible_frequencies
+        head = f"{self.parameter} ({self.unit})"
+        width = max(len(head), 10)
+        ranks = "".join(f"{f'mode {j + 1}':>11}" for j in range(frequencies.shape[1]))
+        lines = [f"{head:>{width}}{ranks}", "-" * (width + 11 * frequencies.shape[1])]
+        for value, row in zip(self.values, frequencies, strict=True):
+            lines.append(f"{value:>{width}.6g}" + "".join(f"{f:11.4g}" for f in row))
+        lines.append("")
+        lines.append("Flexible modes by rank, natural frequency in rad/s; the names at each")
+        lines.append("value are in the JSON document (--json).")
+        return "\n".join(lines)
+
+    def plot(self, ax: Any = None) -> Any:
+        """Draw the flexible natural frequencies against the parameter.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw on (default: a new figure).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from flexsat.plotting import axes_grid
+
+        figure, axes = axes_grid(ax, (1, 1), (7.0, 4.5))
+        axis = axes[0, 0]
+        frequencies = self.flexible_frequencies
+        for j in range(frequencies.shape[1]):
+            axis.plot(self.values, frequencies[:, j], marker=".", label=f"mode {j + 1}")
+        axis.set_yscale("log")
+        axis.set_xlabel(f"{self.parameter} ({self.unit})")
+        axis.set_ylabel("natural frequency (rad/s)")
+        axis.set_title(f"{self.analyses[0].name}: flexible modes over {self.parameter}")
+        axis.grid(True, which="both", alpha=0.3)
+        axis.legend(fontsize=7, ncol=2)
+        return figure
+
+
+def sweep(params: Any, parameter: str, values: Sequence[float]) -> ModalSweep:
+    """Open-loop modal analysis of a spacecraft at each value of one parameter.
+
+    Parameters
+    ----------
+    params : SpacecraftParams
+        The nominal model.
+    parameter : str
+        A registered parameter (:data:`flexsat.spacecraft.PARAMETERS`) or an appendage's drive
+        angle ``<appendage>.angle`` (degrees).
+    values : sequence of float
+        The values, in the parameter's unit.
+
+    Returns
+    -------
+    ModalSweep
+
+    Raises
+    ------
+    InputError
+        For an unknown parameter, one the model does not have, or no values.
+
+    Examples
+    --------
+    >>> import flexsat
+    >>> from flexsat import modal
+    >>> from flexsat.study import bundled_example
+    >>> params = flexsat.load(bundled_example("modal_antenna.toml")).params
+    >>> result = modal.sweep(params, "antenna.angle", [0.0, 90.0])
+    >>> result.flexible_frequencies.shape
+    (2, 10)
+    """
+    from flexsat.spacecraft import build, perturb
+    from flexsat.spacecraft import parameter as lookup
+
+    values = np.asarray(values, dtype=float).reshape(-1)
+    if values.size == 0:
+        raise InputError(f"{parameter}: no values to sweep")
+    entry = lookup(parameter)
+    entry.get(params)
+    analyses = tuple(analyse(build(perturb(params, {parameter: v}))) for v in values)
+    return ModalSweep(parameter=parameter, unit=entry.unit, values=values, analyses=analyses)

@@ -315,10 +315,11 @@ class Design:
                 f"{_damping(m.damping):>10}{m.natural_frequency:>12.4g}"
             )
         lines += ["", f"Gain K (u = K x), {self.gain.shape[0]} x {self.gain.shape[1]}:"]
-        width = max(len(s) for s in self.state_names)
-        lines.append(" " * 4 + "".join(f"{s:>{max(width, 11)}}" for s in self.state_names))
+        # A space between columns, also for long names (an appendage's antenna.mode1_dot).
+        width = max(max(len(s) for s in self.state_names) + 1, 11)
+        lines.append(" " * 4 + "".join(f"{s:>{width}}" for s in self.state_names))
         for name, row in zip(INPUT_NAMES, self.gain, strict=False):
-            lines.append(f"{name:<4}" + "".join(f"{x:>{max(width, 11)}.3e}" for x in row))
+            lines.append(f"{name:<4}" + "".join(f"{x:>{width}.3e}" for x in row))
         if self.integral_gain is not None:
             lines += ["", "Integral gain K_i (u = K x + K_i z, z' = attitude error), 3 x 3:"]
             lines.append(" " * 4 + "".join(f"{s:>11}" for s in self.integrator_names))
