@@ -259,7 +259,10 @@ def modes(
     coordinate_kinds : sequence of str
         Kind of each coordinate: one of :data:`GROUPS`.
     mass : ndarray, optional
-        Mass matrix (nq, nq) or its diagonal (nq,): energy weights of the coordinates.
+        Mass matrix (nq, nq) or its diagonal (nq,): energy weights of the coordinates. The
+        full matrix also gives the flexible coordinates' coupling to the attitude (its first
+        three rows), which names a pair of appendages' modes symmetric when their momenta on
+        the hub add up.
 
     Returns
     -------
@@ -281,7 +284,9 @@ def modes(
         if kind not in GROUPS:
             raise InputError(f"coordinate kind {kind!r}: must be one of {', '.join(GROUPS)}")
     weights = np.ones(nq) if mass is None else np.asarray(mass, dtype=float)
+    hub_coupling = None
     if weights.ndim == 2:
+        hub_coupling = weights[:3]
         weights = np.diagonal(weights)
     eigenvalues, vectors = np.linalg.eig(a)
     scale = max(float(np.max(np.abs(eigenvalues))), 1.0)
@@ -315,7 +320,7 @@ def modes(
             lam = complex(lam.real, 0.0)
         frequency = abs(lam)
         vector = vectors[:, i] / np.linalg.norm(vectors[:, i])
-        name, kind = _name(energy[i], kinds, coordinates, vector[:nq])
+        name, kind = _name(energy[i], kinds, coordinates, vector[:nq], hub_coupling)
         found.append(
             Mode(
                 name=name,
@@ -344,7 +349,11 @@ def modes(
 
 
 def _name(
-    energy: np.ndarray, kinds: list[str], coordinates: list[str], position: np.ndarray
+    energy: np.ndarray,
+    kinds: list[str],
+    coordinates: list[str],
+    position: np.ndarray,
+    hub_coupling: np.ndarray | None = None,
 ) -> tuple[str, str]:
     group_energy = {g: energy[np.array(kinds) == g].sum() for g in GROUPS}
     group = max(GROUPS, key=lambda g: group_energy[g])
@@ -358,7 +367,8 @@ def _name(
         owners[owner] = owners.get(owner, 0.0) + energy[i]
     owner = max(owners, key=lambda o: owners[o])
     if owner:
-        return _appendage_mode_name(energy, members, appendage, owner, position), "bending"
+        name = _appendage_mode_name(energy, members, appendage, owner, position, hub_coupling)
+        return name, "bending"
     members = [i for i in members if not appendage[i]]
     # Mode index k of each panel coordinate: from its name, else its order within the panel.
     index: dict[int, tuple[str, int]] = {}
@@ -393,10 +403,13 @@ def _appendage_mode_name(
     appendage: dict[int, re.Match | None],
     owner: str,
     position: np.ndarray,
+    hub_coupling: np.ndarray | None,
 ) -> str:
     """``"<appendage> <label>"`` of the appendage coordinate holding most of the mode, e.g.
     ``"antenna mode 2"``; ``"<a>/<b> <label> symmetric"`` when a second appendage's coordinate
-    of the same label holds a comparable share."""
+    of the same label holds a comparable share: symmetric when the two move the hub the same
+    way (their momenta on it add up, as a pair of panels' symmetric mode), antisymmetric when
+    they cancel; by the coordinates' phase without the coupling."""
     own = [i for i in members if appendage[i] and appendage[i].group(1) == owner]
     top = max(own, key=lambda i: energy[i])
     label = (appendage[top].group(2), appendage[top].group(3))
@@ -414,6 +427,13 @@ def _appendage_mode_name(
         other = partners[0]
         pair = "/".join(sorted((owner, appendage[other].group(1))))
         phase = (position[top] * np.conj(position[other])).real
+        if hub_coupling is not None:
+            alignment = float(hub_coupling[:, top] @ hub_coupling[:, other])
+            scale = float(
+                np.linalg.norm(hub_coupling[:, top]) * np.linalg.norm(hub_coupling[:, other])
+            )
+            if abs(alignment) > 1e-9 * scale:
+                phase *= np.sign(alignment)
         return f"{pair} {text} {'symmetric' if phase > 0 else 'antisymmetric'}"
     return f"{owner} {text}"
 
@@ -485,9 +505,7 @@ def analyse(
 
     if isinstance(system, Spacecraft):
         a, _ = system.state_matrices()
-        found, coupling = modes(
-            a, system.state_names, system.coordinate_kinds, mass=np.diagonal(system.mass)
-        )
+        found, coupling = modes(a, system.state_names, system.coordinate_kinds, mass=system.mass)
         return ModalAnalysis(
             modes=found,
             coupling=coupling,

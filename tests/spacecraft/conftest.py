@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -11,6 +12,15 @@ import flexsat
 from flexsat.spacecraft import Spacecraft
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+# The finite-element beam (fe_beam.py, here) and the stored models' builder
+# (tests/data/models/regenerate.py) are helpers the tests import by module name.
+for _folder in (
+    Path(__file__).resolve().parent,
+    Path(__file__).resolve().parents[1] / "data" / "models",
+):
+    if str(_folder) not in sys.path:
+        sys.path.insert(0, str(_folder))
 
 
 @pytest.fixture(scope="session")

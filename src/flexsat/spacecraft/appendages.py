@@ -51,8 +51,8 @@ from flexsat.config import (
     take_str,
 )
 from flexsat.errors import ConfigError
-from flexsat.names import FLEXIBLE_KINDS, PARTICIPATION_ROWS
-from flexsat.spacecraft.modal_files import FORMATS, ModalData, read_modal_data
+from flexsat.names import PARTICIPATION_ROWS
+from flexsat.spacecraft.modal_files import FORMATS, ModalData, read_modal_data, take_kinds
 from flexsat.spacecraft.modes import MAX_MODES, mode_integrals
 
 __all__ = [
@@ -525,7 +525,7 @@ def _modal_data(table: Mapping[str, Any], path: str, source: str | None) -> Moda
     if "damping_ratios" in table or data.damping_ratios is None:
         data = data.with_damping(_damping(table, path, count, source))
     if "kinds" in table:
-        data = data.with_kinds(_kinds(table, path, count, source))
+        data = data.with_kinds(take_kinds(table, path, count, source))
     return data
 
 
@@ -547,18 +547,6 @@ def _damping(table: Mapping[str, Any], path: str, n: int, source: str | None) ->
         source=source,
     )
     return np.array(ratios)
-
-
-def _kinds(table: Mapping[str, Any], path: str, n: int, source: str | None) -> tuple[str, ...]:
-    kinds = table["kinds"]
-    if not isinstance(kinds, list) or len(kinds) != n:
-        raise ConfigError(
-            f"{path}.kinds", kinds, f"must give the kind of each of {n} modes", source
-        )
-    for i, kind in enumerate(kinds):
-        if kind not in FLEXIBLE_KINDS:
-            raise ConfigError(f"{path}.kinds[{i}]", kind, "must be 'bending' or 'torsion'", source)
-    return tuple(kinds)
 
 
 def beam_appendage(

@@ -36,7 +36,7 @@ from flexsat.config import read_toml, take_floats
 from flexsat.errors import ConfigError
 from flexsat.names import FLEXIBLE_KINDS, PARTICIPATION_ROWS
 
-__all__ = ["FORMATS", "ModalData", "read_modal_data"]
+__all__ = ["FORMATS", "ModalData", "read_modal_data", "take_kinds"]
 
 FORMATS = ("toml", "csv", "42", "f06")
 """The modal data file formats."""
@@ -149,8 +149,27 @@ class ModalData:
                     source=source,
                 )
             )
-        kinds = tuple(table.get("kinds", ("bending",) * n))
+        kinds = take_kinds(table, path, n, source) if "kinds" in table else ("bending",) * n
         return _checked(frequencies, damping, np.array(masses), participation, kinds, path, source)
+
+
+def take_kinds(table: Mapping[str, Any], path: str, n: int, source: str | None) -> tuple[str, ...]:
+    """``table["kinds"]``: ``"bending"`` or ``"torsion"`` for each of ``n`` modes.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``<path>.kinds`` or the entry.
+    """
+    kinds = table["kinds"]
+    if not isinstance(kinds, list) or len(kinds) != n:
+        raise ConfigError(
+            f"{path}.kinds", kinds, f"must give the kind of each of {n} modes", source
+        )
+    for i, kind in enumerate(kinds):
+        if kind not in FLEXIBLE_KINDS:
+            raise ConfigError(f"{path}.kinds[{i}]", kind, "must be 'bending' or 'torsion'", source)
+    return tuple(kinds)
 
 
 def _checked(
