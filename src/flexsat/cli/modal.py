@@ -10,7 +10,7 @@ import numpy as np
 
 from flexsat.cli._common import add_config_argument, add_json_argument, bundled_example, info
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "sweep_values"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

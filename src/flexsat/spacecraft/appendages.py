@@ -168,7 +168,14 @@ class AppendageBlocks:
 
 
 def axis_rotation(axis: int, angle: ArrayLike) -> np.ndarray:
-    """Rotation matrices of ``angle`` (rad, any shape) about coordinate axis ``axis`` (0, 1, 2).
+    """Rotation matrices about a coordinate axis.
+
+    Parameters
+    ----------
+    axis : int
+        0, 1 or 2 for x, y, z.
+    angle : array_like
+        Angles, rad, any shape.
 
     Returns
     -------

@@ -74,7 +74,17 @@ class ModalData:
         return len(self.frequencies)
 
     def first(self, count: int) -> ModalData:
-        """The first ``count`` modes."""
+        """The first modes.
+
+        Parameters
+        ----------
+        count : int
+            How many, 1 to :attr:`n_modes`.
+
+        Returns
+        -------
+        ModalData
+        """
         return ModalData(
             frequencies=self.frequencies[:count],
             damping_ratios=None if self.damping_ratios is None else self.damping_ratios[:count],
@@ -84,11 +94,31 @@ class ModalData:
         )
 
     def with_damping(self, ratios: np.ndarray) -> ModalData:
-        """A copy with these damping ratios (n,)."""
+        """A copy with other damping ratios.
+
+        Parameters
+        ----------
+        ratios : ndarray, shape (n,)
+            Modal damping ratios.
+
+        Returns
+        -------
+        ModalData
+        """
         return replace(self, damping_ratios=np.asarray(ratios, dtype=float))
 
     def with_kinds(self, kinds: tuple[str, ...]) -> ModalData:
-        """A copy with these coordinate kinds (n,)."""
+        """A copy with other coordinate kinds.
+
+        Parameters
+        ----------
+        kinds : tuple of str, length n
+            ``"bending"`` or ``"torsion"`` per mode.
+
+        Returns
+        -------
+        ModalData
+        """
         return replace(self, kinds=tuple(kinds))
 
     @classmethod
@@ -155,6 +185,21 @@ class ModalData:
 
 def take_kinds(table: Mapping[str, Any], path: str, n: int, source: str | None) -> tuple[str, ...]:
     """``table["kinds"]``: ``"bending"`` or ``"torsion"`` for each of ``n`` modes.
+
+    Parameters
+    ----------
+    table : mapping
+        The table holding ``kinds``.
+    path : str
+        Its dotted path, for messages.
+    n : int
+        The number of modes.
+    source : str or None
+        The file, for messages.
+
+    Returns
+    -------
+    tuple of str
 
     Raises
     ------
