@@ -31,8 +31,8 @@ from flexsat.ea import (
     is_uncontrollable,
     yt_pole_placement,
 )
-from flexsat.errors import InputError
-from flexsat.names import AXES
+from flexsat.errors import ConfigError, InputError
+from flexsat.names import AXES, COORDINATE_KINDS
 
 if TYPE_CHECKING:
     from flexsat.spacecraft import Spacecraft
@@ -45,7 +45,30 @@ class DesignError(InputError):
 
 
 def _positions(kinds: Sequence[str], kind: str) -> list[int]:
-    return [i for i, k in enumerate(kinds) if k == kind]
+    return [i for i, k in enumerate(kinds) if kind in k.split(":")]
+
+
+def _groups(spacecraft: Spacecraft) -> tuple[str, ...]:
+    """Each coordinate's kind, with ``:<appendage>`` for an appendage's (``bending:antenna``):
+    the groups a decoupling rule names (:func:`_positions`)."""
+    return tuple(
+        f"{kind}:{name.split('.')[0]}" if "." in name else kind
+        for name, kind in zip(spacecraft.coordinates, spacecraft.coordinate_kinds, strict=True)
+    )
+
+
+def _check_rules(spacecraft: Spacecraft, options: DesignOptions) -> None:
+    """Every name in the decoupling rules is a coordinate kind or one of the appendages."""
+    appendages = [a.name for a in spacecraft.params.appendages]
+    for axis, sources in options.decoupling.items():
+        for source in sources:
+            if source not in COORDINATE_KINDS and source not in appendages:
+                raise ConfigError(
+                    f"design.decoupling.{axis}",
+                    source,
+                    "neither a coordinate kind nor an appendage of this spacecraft "
+                    f"(appendages: {', '.join(appendages) or 'none'})",
+                )
 
 
 def coupling(vector: np.ndarray, kinds: Sequence[str], mode: str, source: str) -> float:
@@ -56,11 +79,12 @@ def coupling(vector: np.ndarray, kinds: Sequence[str], mode: str, source: str) -
     vector : ndarray, shape (2 nq,) or (nq,)
         Eigenvector; only its position part (the first nq entries) is used.
     kinds : sequence of str
-        Kind of each coordinate (nq).
+        Kind of each coordinate (nq); an appendage's coordinates may carry its name,
+        ``"bending:antenna"``.
     mode : str
         The mode's own coordinate kind (an axis).
     source : str
-        The coordinate kind whose motion is measured.
+        The coordinate kind (or appendage) whose motion is measured.
 
     Returns
     -------
@@ -82,9 +106,10 @@ def _desired(kinds: Sequence[str], axis: str, decouple: Sequence[str]) -> np.nda
     real = np.full(2 * nq, np.nan)
     imag = np.full(2 * nq, np.nan)
     for i, kind in enumerate(kinds):
+        groups = kind.split(":")
         if kind == axis:
             real[i], imag[i] = 1.0, 0.0
-        elif kind in decouple:
+        elif any(group in decouple for group in groups):
             real[i], imag[i] = 0.0, 0.0
     return desired_vector(real, imag)
 
@@ -328,7 +353,8 @@ def design(spacecraft: Spacecraft, options: DesignOptions) -> Design:
         _check_output_options(options)
     if options.integral:
         a, b = augmented_plant(a, b)
-    kinds = tuple(spacecraft.coordinate_kinds)
+    _check_rules(spacecraft, options)
+    kinds = _groups(spacecraft)
     analysis = modal.analyse(spacecraft)
     panel_modes = [m for m in analysis.modes if m.kind == "bending"]
 

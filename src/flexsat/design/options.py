@@ -99,7 +99,8 @@ class DesignOptions:
     bending_damping : float
         Damping ratio of the panel modes when ``keep_bending`` is False.
     decoupling : Mapping of str to tuple of str
-        For each axis, the coordinate kinds its mode is to be decoupled from.
+        For each axis, the coordinate kinds its mode is to be decoupled from, or appendage
+        names (``[[appendages]]``: all of that appendage's coordinates).
     rtol : float
         Relative tolerance of the rank-revealing eigenvector fit.
     integral : bool
@@ -166,10 +167,15 @@ def _decoupling(section: Mapping[str, Any], source: str | None) -> dict[str, tup
         if not isinstance(kinds, list) or not all(isinstance(k, str) for k in kinds):
             raise ConfigError(where, kinds, "must be an array of coordinate kinds", source)
         for kind in kinds:
-            if kind not in COORDINATE_KINDS or kind == axis:
+            # Anything but a kind is an appendage's name, checked against the spacecraft by
+            # flexsat.design.design.
+            if kind == axis or not (kind in COORDINATE_KINDS or kind.isidentifier()):
                 allowed = ", ".join(k for k in COORDINATE_KINDS if k != axis)
                 raise ConfigError(
-                    where, kind, f"unknown coordinate kind (one of {allowed})", source
+                    where,
+                    kind,
+                    f"unknown coordinate kind (one of {allowed}, or an appendage's name)",
+                    source,
                 )
         rules[axis] = tuple(kinds)
     return rules

@@ -520,7 +520,7 @@ def _modal_data(table: Mapping[str, Any], path: str, source: str | None) -> Moda
         suffix = Path(file).suffix.lower().lstrip(".")
         default = {"toml": "toml", "csv": "csv", "f06": "f06"}.get(suffix, "42")
         fmt = take_choice(table, "format", FORMATS, path, default=default, source=source)
-        data = read_modal_data(base / file, fmt, where=f"{path}.modal_data")
+        data = read_modal_data(base / file, fmt, where=f"{path}.modal_data", config=source)
     else:
         if "format" in table:
             raise ConfigError(f"{path}.format", table["format"], "needs modal_data", source)

@@ -244,7 +244,7 @@ def _checked(
     return ModalData(frequencies, damping, masses, participation, kinds)
 
 
-def read_modal_data(path: Path, fmt: str, where: str) -> ModalData:
+def read_modal_data(path: Path, fmt: str, where: str, config: str | None = None) -> ModalData:
     """Read a modal data file.
 
     Parameters
@@ -255,6 +255,8 @@ def read_modal_data(path: Path, fmt: str, where: str) -> ModalData:
         One of :data:`FORMATS`.
     where : str
         The config key that names the file, for messages.
+    config : str, optional
+        The config file, for messages.
 
     Returns
     -------
@@ -266,12 +268,14 @@ def read_modal_data(path: Path, fmt: str, where: str) -> ModalData:
         Naming the file and what is missing or malformed in it.
     """
     source = str(path)
-    if fmt == "toml":
-        return ModalData.from_table(read_toml(path), "", source)
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(where, source, f"cannot be read: {exc}", None) from None
+        reason = exc.strerror if isinstance(exc, OSError) else str(exc)
+        message = f"the modal data file cannot be read: {reason}"
+        raise ConfigError(where, source, message, config) from None
+    if fmt == "toml":
+        return ModalData.from_table(read_toml(path), "", source)
     readers = {"csv": _csv, "42": _flex42, "f06": _f06}
     return readers[fmt](text, source)
 
