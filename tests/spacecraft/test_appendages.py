@@ -421,3 +421,30 @@ def test_effective_mass_fractions(panel_fe):
     assert shares[0] == 0.0 and shares[1] == 0.0
     # The first clamped-free torsion mode carries 8 / pi^2 of the plate's twist inertia.
     assert shares[3] == pytest.approx(8 / math.pi**2, rel=1e-4)
+
+
+def test_paper_spacecraft_with_modal_panels_reproduces_its_table_1(panel_fe):
+    """Issue 16, 5(b), with the project's published case: the spacecraft of "Eigenstructure
+    assignment for flexible spacecraft" (/work/shared/paper, Table 1: the open-loop modes of a
+    hub with two flexible panels in hybrid coordinates), its panels given as FE modal data
+    (one bending and one torsion mode each), reproduces Table 1 to its printed three digits."""
+    from flexsat.config import read_toml
+
+    document = read_toml(EXAMPLES / "paper.toml")
+    del document["panels"]
+    fe = clamped_beam(2.0, 2.618, 0.266, 1.3e3, 2.0e3, elements=30, bending=1, torsion=1)
+    document["appendages"] = [_panel_modal(fe, "left", "+y"), _panel_modal(fe, "right", "-y")]
+    for table in document["appendages"]:
+        table["damping_ratios"] = 0.0
+    analysis = modal.analyse(build(parse_config(document).params))
+    table_1 = {
+        "roll": 2.91e-2,
+        "pitch": 3.24e-2j,
+        "yaw": -6.15e-4 + 3.48e-2j,
+        "left/right mode 1 antisymmetric": 2.77e1j,  # flexion
+        "left/right mode 2 antisymmetric": 4.00e2j,  # torsion
+    }
+    for name, published in table_1.items():
+        got = analysis.mode(name).eigenvalue
+        assert float(f"{got.real:.2e}") == pytest.approx(published.real, abs=1e-12), name
+        assert float(f"{got.imag:.2e}") == pytest.approx(published.imag, abs=1e-12), name
