@@ -1,6 +1,8 @@
 """Spacecraft model throughput: sampled open-loop spectra and nonlinear dynamics evaluations.
 
-Two jobs on ``examples/paper.toml`` with sampled hub inertia, panel mass and panel stiffness:
+Two jobs on ``examples/paper.toml`` (or ``--config``) with sampled hub inertia, panel mass and
+panel stiffness, and the drive angle of each ``[[appendages]]`` entry (``--config
+examples/modal_antenna.toml``: two panels and a modal antenna):
 
 1. open-loop eigenvalues of B sampled models. flexsat: ``spacecraft.matrices`` (all samples at
    once) -> ``state_space`` -> ``numpy.linalg.eigvals`` on the stack. Competitor: one model per
@@ -10,7 +12,7 @@ Two jobs on ``examples/paper.toml`` with sampled hub inertia, panel mass and pan
    ``nonlinear_dynamics`` call on ``batch_arrays``. Competitor: ``Spacecraft.dynamics`` sample by
    sample (the same equations, one model at a time).
 
-    python benchmarks/bench_spacecraft.py [--samples B] [--repeats R] [--json]
+    python benchmarks/bench_spacecraft.py [--samples B] [--repeats R] [--config TOML] [--json]
 
 Prints medians over R repeats and the speed-up ratios; ``--json`` prints one JSON document.
 """
@@ -33,15 +35,22 @@ from flexsat import spacecraft
 CONFIG = Path(__file__).resolve().parents[1] / "examples" / "paper.toml"
 
 
-def draw(count: int, seed: int = 0) -> dict[str, np.ndarray]:
-    """Samples of four physical parameters, +-5 % around the nominal."""
+def draw(count: int, seed: int = 0, appendages: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+    """Samples of four physical parameters, +-5 % around the nominal, and of the appendages'
+    drive angles (0 to 180 degrees)."""
     rng = np.random.default_rng(seed)
-    return {
+    samples = {
         "hub.inertia.x": rng.uniform(13.4, 14.8, count),
         "hub.inertia.z": rng.uniform(12.0, 13.2, count),
         "panels.mass": rng.uniform(2.49, 2.75, count),
         "panels.bending_stiffness": rng.uniform(1.235e3, 1.365e3, count),
     }
+    return samples | {f"{name}.angle": rng.uniform(0.0, 180.0, count) for name in appendages}
+
+
+def models_size(params: spacecraft.SpacecraftParams) -> int:
+    """Number of coordinates nq of the model."""
+    return spacecraft.build(params).n_coordinates
 
 
 def median_seconds(job: Callable[[], object], repeats: int) -> float:
@@ -59,10 +68,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=20_000, help="batch size B")
     parser.add_argument("--repeats", type=int, default=5, help="runs per figure (median)")
+    parser.add_argument("--config", type=Path, default=CONFIG, help="spacecraft config")
     parser.add_argument("--json", action="store_true", help="print one JSON document")
     args = parser.parse_args(argv)
-    params = spacecraft.read_config(CONFIG).params
-    samples = draw(args.samples)
+    params = spacecraft.read_config(args.config).params
+    samples = draw(args.samples, appendages=tuple(a.name for a in params.appendages))
     # The per-sample competitors are slow: time them on a slice and scale per sample.
     slice_size = min(args.samples, 500)
     singles = [{k: float(v[i]) for k, v in samples.items()} for i in range(slice_size)]
@@ -81,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
 
     arrays = spacecraft.batch_arrays(params, samples)
     rng = np.random.default_rng(1)
-    x = rng.normal(scale=0.01, size=(args.samples, 14))
+    x = rng.normal(scale=0.01, size=(args.samples, 2 * models_size(params)))
     u = rng.normal(scale=0.01, size=(args.samples, 3))
     models = [spacecraft.build(spacecraft.perturb(params, change)) for change in singles]
 
