@@ -363,8 +363,8 @@ def test_example_csv_is_the_fe_model():
         if line and not line.startswith("#")
     ][1:]
     np.testing.assert_allclose([float(r[0]) * 2 * math.pi for r in rows], fe.frequencies, 1e-9)
-    np.testing.assert_allclose([[float(v) for v in r[3:]] for r in rows], fe.participation.T,
-                               rtol=1e-9, atol=1e-12)  # fmt: skip
+    factors = [[float(v) for v in r[3:]] for r in rows]
+    np.testing.assert_allclose(factors, fe.participation.T, rtol=1e-9, atol=1e-12)
 
 
 # ---- config errors -----------------------------------------------------------------------------

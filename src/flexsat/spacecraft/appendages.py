@@ -387,9 +387,7 @@ _BEAM_KEYS = (
 )
 
 
-def appendages_from_config(
-    value: Any, source: str | None, taken: Sequence[str] = ()
-) -> tuple[Appendage, ...]:
+def appendages_from_config(value: Any, source: str | None) -> tuple[Appendage, ...]:
     """Validate the ``[[appendages]]`` array of tables.
 
     Parameters
@@ -398,8 +396,6 @@ def appendages_from_config(
         ``document["appendages"]``.
     source : str or None
         The config file: messages name it and modal data files are read beside it.
-    taken : sequence of str
-        Coordinate names already in the model (an appendage must not reuse one).
 
     Returns
     -------
@@ -420,7 +416,7 @@ def appendages_from_config(
         if not isinstance(table, Mapping):
             raise ConfigError(path, table, "must be a table", source)
         appendage = _appendage(table, path, source)
-        if appendage.name in {a.name for a in found} or appendage.name in taken:
+        if appendage.name in {a.name for a in found}:
             raise ConfigError(f"{path}.name", appendage.name, "another appendage has it", source)
         found.append(appendage)
     return tuple(found)
@@ -652,13 +648,15 @@ def _beam(
     angle: float,
     source: str | None,
 ) -> Appendage:
-    # The panels' ranges (flexsat.spacecraft.params) apply; kept in step by the tests.
+    # The panels' ranges; params imports this module, so they are looked up here.
+    from flexsat.spacecraft.params import LENGTH_RANGE, MASS_RANGE, STIFFNESS_RANGE
+
     ranges = {
-        "length": (1e-6, 1e6),
-        "width": (1e-6, 1e6),
-        "mass": (1e-6, 1e6),
-        "bending_stiffness": (1e-6, 1e12),
-        "torsional_stiffness": (1e-6, 1e12),
+        "length": LENGTH_RANGE,
+        "width": LENGTH_RANGE,
+        "mass": MASS_RANGE,
+        "bending_stiffness": STIFFNESS_RANGE,
+        "torsional_stiffness": STIFFNESS_RANGE,
     }
     values = {
         key: take_float(table, key, path, positive=True, minimum=low, maximum=high, source=source)
