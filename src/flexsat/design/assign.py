@@ -37,7 +37,7 @@ from flexsat.names import AXES, COORDINATE_KINDS
 if TYPE_CHECKING:
     from flexsat.spacecraft import Spacecraft
 
-__all__ = ["DesignError", "coupling", "design"]
+__all__ = ["DesignError", "coupling", "decoupling_groups", "design"]
 
 
 class DesignError(InputError):
@@ -48,9 +48,21 @@ def _positions(kinds: Sequence[str], kind: str) -> list[int]:
     return [i for i, k in enumerate(kinds) if kind in k.split(":")]
 
 
-def _groups(spacecraft: Spacecraft) -> tuple[str, ...]:
-    """Each coordinate's kind, with ``:<appendage>`` for an appendage's (``bending:antenna``):
-    the groups a decoupling rule names (:func:`_positions`)."""
+def decoupling_groups(spacecraft: Spacecraft) -> tuple[str, ...]:
+    """Each coordinate's kind, with ``:<appendage>`` for an appendage's coordinates.
+
+    The groups a decoupling rule can name: a coordinate kind, or an appendage (all its
+    coordinates); :func:`coupling` takes them as its ``kinds``.
+
+    Parameters
+    ----------
+    spacecraft : Spacecraft
+
+    Returns
+    -------
+    tuple of str
+        E.g. ``("roll", "pitch", "yaw", "bending", "torsion", "bending:antenna", ...)``.
+    """
     return tuple(
         f"{kind}:{name.split('.')[0]}" if "." in name else kind
         for name, kind in zip(spacecraft.coordinates, spacecraft.coordinate_kinds, strict=True)
@@ -354,7 +366,7 @@ def design(spacecraft: Spacecraft, options: DesignOptions) -> Design:
     if options.integral:
         a, b = augmented_plant(a, b)
     _check_rules(spacecraft, options)
-    kinds = _groups(spacecraft)
+    kinds = decoupling_groups(spacecraft)
     analysis = modal.analyse(spacecraft)
     panel_modes = [m for m in analysis.modes if m.kind == "bending"]
 

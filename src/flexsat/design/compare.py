@@ -13,7 +13,7 @@ import numpy as np
 import scipy.optimize
 
 from flexsat import modal
-from flexsat.design.assign import coupling
+from flexsat.design.assign import coupling, decoupling_groups
 from flexsat.design.lqr import lqr_matching_bandwidth
 from flexsat.design.result import Design
 from flexsat.names import AXES, COORDINATE_KINDS
@@ -147,7 +147,8 @@ class DesignComparison:
     rules : mapping of str to tuple of str
         The decoupling rules of the EA design (axis -> coordinate kinds).
     kinds : tuple of str
-        The coordinate kinds the spacecraft has (the columns of ``coupling``).
+        The coordinate kinds the spacecraft has, then its appendages' names (the columns of
+        ``coupling``).
     """
 
     designs: Mapping[str, ComparedDesign]
@@ -231,14 +232,12 @@ def _compared(
     a, b = spacecraft.state_matrices()
     closed = a + b @ gain
     named = _axis_modes(_closed_loop_modes(spacecraft, closed), targets)
-    kinds = [k for k in COORDINATE_KINDS if k in spacecraft.coordinate_kinds]
+    groups = decoupling_groups(spacecraft)
     eigenvalues = np.linalg.eigvals(closed)
     couplings = {
         axis: {
-            kind: float("nan")
-            if kind == axis
-            else coupling(named[axis].vector, spacecraft.coordinate_kinds, axis, kind)
-            for kind in kinds
+            kind: float("nan") if kind == axis else coupling(named[axis].vector, groups, axis, kind)
+            for kind in _columns(spacecraft)
         }
         for axis in AXES
     }
@@ -329,5 +328,11 @@ def compare_designs(spacecraft: Spacecraft, design: Design) -> DesignComparison:
     return DesignComparison(
         designs=designs,
         rules={axis: tuple(kinds) for axis, kinds in design.options.decoupling.items()},
-        kinds=tuple(k for k in COORDINATE_KINDS if k in spacecraft.coordinate_kinds),
+        kinds=_columns(spacecraft),
     )
+
+
+def _columns(spacecraft: Spacecraft) -> tuple[str, ...]:
+    """The coordinate kinds the spacecraft has, then its appendages (the coupling columns)."""
+    kinds = tuple(k for k in COORDINATE_KINDS if k in spacecraft.coordinate_kinds)
+    return kinds + tuple(a.name for a in spacecraft.params.appendages)

@@ -52,7 +52,13 @@ from flexsat.config import (
 )
 from flexsat.errors import ConfigError
 from flexsat.names import PARTICIPATION_ROWS
-from flexsat.spacecraft.modal_files import FORMATS, ModalData, read_modal_data, take_kinds
+from flexsat.spacecraft.modal_files import (
+    FORMATS,
+    ModalData,
+    read_modal_data,
+    take_damping_ratios,
+    take_kinds,
+)
 from flexsat.spacecraft.modes import MAX_MODES, mode_integrals
 
 __all__ = [
@@ -525,31 +531,15 @@ def _modal_data(table: Mapping[str, Any], path: str, source: str | None) -> Moda
         table, "modes", path, default=data.n_modes, minimum=1, maximum=data.n_modes, source=source
     )
     data = data.first(count)
-    if "damping_ratios" in table or data.damping_ratios is None:
-        data = data.with_damping(_damping(table, path, count, source))
-    if "kinds" in table:
-        data = data.with_kinds(take_kinds(table, path, count, source))
-    return data
-
-
-def _damping(table: Mapping[str, Any], path: str, n: int, source: str | None) -> np.ndarray:
-    value = table.get("damping_ratios")
-    if value is None:
+    if "damping_ratios" in table:
+        data = data.with_damping(take_damping_ratios(table, path, count, source))
+    elif data.damping_ratios is None:
         raise ConfigError(
             f"{path}.damping_ratios", None, "missing (the modal data give no damping)", source
         )
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        value = [value] * n
-    ratios = take_floats(
-        {"damping_ratios": value},
-        "damping_ratios",
-        path,
-        length=n,
-        nonnegative=True,
-        maximum=1.0,
-        source=source,
-    )
-    return np.array(ratios)
+    if "kinds" in table:
+        data = data.with_kinds(take_kinds(table, path, count, source))
+    return data
 
 
 def beam_appendage(
@@ -648,20 +638,10 @@ def _beam(
     angle: float,
     source: str | None,
 ) -> Appendage:
-    # The panels' ranges; params imports this module, so they are looked up here.
-    from flexsat.spacecraft.params import LENGTH_RANGE, MASS_RANGE, STIFFNESS_RANGE
+    # The panels' checks; params imports this module, so they are looked up here.
+    from flexsat.spacecraft.params import take_beam_properties
 
-    ranges = {
-        "length": LENGTH_RANGE,
-        "width": LENGTH_RANGE,
-        "mass": MASS_RANGE,
-        "bending_stiffness": STIFFNESS_RANGE,
-        "torsional_stiffness": STIFFNESS_RANGE,
-    }
-    values = {
-        key: take_float(table, key, path, positive=True, minimum=low, maximum=high, source=source)
-        for key, (low, high) in ranges.items()
-    }
+    values = take_beam_properties(table, path, source)
     counts = {
         key: take_int(table, key, path, default=1, minimum=0, maximum=MAX_MODES, source=source)
         for key in ("bending_modes", "torsion_modes")

@@ -36,7 +36,7 @@ from flexsat.config import read_toml, take_floats
 from flexsat.errors import ConfigError
 from flexsat.names import FLEXIBLE_KINDS, PARTICIPATION_ROWS
 
-__all__ = ["FORMATS", "ModalData", "read_modal_data", "take_kinds"]
+__all__ = ["FORMATS", "ModalData", "read_modal_data", "take_damping_ratios", "take_kinds"]
 
 FORMATS = ("toml", "csv", "42", "f06")
 """The modal data file formats."""
@@ -167,20 +167,46 @@ class ModalData:
             table, "modal_masses", path, length=n, default=(1.0,) * n, positive=True, source=source
         )
         damping = None
-        if "damping_ratios" in table and isinstance(table["damping_ratios"], list):
-            damping = np.array(
-                take_floats(
-                    table,
-                    "damping_ratios",
-                    path,
-                    length=n,
-                    nonnegative=True,
-                    maximum=1.0,
-                    source=source,
-                )
-            )
+        if "damping_ratios" in table:
+            damping = take_damping_ratios(table, path, n, source)
         kinds = take_kinds(table, path, n, source) if "kinds" in table else ("bending",) * n
         return _checked(frequencies, damping, np.array(masses), participation, kinds, path, source)
+
+
+def take_damping_ratios(
+    table: Mapping[str, Any], path: str, n: int, source: str | None
+) -> np.ndarray:
+    """``table["damping_ratios"]``: one ratio for every mode, or one for each of ``n``.
+
+    Parameters
+    ----------
+    table : mapping
+        The table holding ``damping_ratios``.
+    path : str
+        Its dotted path, for messages.
+    n : int
+        The number of modes.
+    source : str or None
+        The file, for messages.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Each 0 to 1.
+    """
+    value = table["damping_ratios"]
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        value = [value] * n
+    ratios = take_floats(
+        {"damping_ratios": value},
+        "damping_ratios",
+        path,
+        length=n,
+        nonnegative=True,
+        maximum=1.0,
+        source=source,
+    )
+    return np.array(ratios)
 
 
 def take_kinds(table: Mapping[str, Any], path: str, n: int, source: str | None) -> tuple[str, ...]:

@@ -50,6 +50,7 @@ __all__ = [
     "circular_orbit_rate",
     "parse_config",
     "read_config",
+    "take_beam_properties",
 ]
 
 EARTH_MU = 3.986004418e14
@@ -81,6 +82,43 @@ INERTIA_RANGE = (1e-6, 1e12)
 """Hub principal moments of inertia, kg m^2."""
 STIFFNESS_RANGE = (1e-6, 1e12)
 """Panel bending (EI) and torsional (GJ) stiffness, N m^2."""
+PANEL_RANGES = {
+    "length": LENGTH_RANGE,
+    "width": LENGTH_RANGE,
+    "mass": MASS_RANGE,
+    "bending_stiffness": STIFFNESS_RANGE,
+    "torsional_stiffness": STIFFNESS_RANGE,
+}
+"""Ranges of a uniform panel's (or beam appendage's) required properties, SI."""
+
+
+def take_beam_properties(
+    table: Mapping[str, Any], path: str, source: str | None
+) -> dict[str, float]:
+    """The required properties of a uniform panel or beam appendage, checked against
+    :data:`PANEL_RANGES`.
+
+    Parameters
+    ----------
+    table : mapping
+        A ``[[panels]]`` or beam ``[[appendages]]`` table.
+    path : str
+        Its dotted path, for messages.
+    source : str or None
+        The config file, for messages.
+
+    Returns
+    -------
+    dict
+        ``length``, ``width`` (m), ``mass`` (kg), ``bending_stiffness``,
+        ``torsional_stiffness`` (N m^2).
+    """
+    return {
+        key: take_float(table, key, path, positive=True, minimum=low, maximum=high, source=source)
+        for key, (low, high) in PANEL_RANGES.items()
+    }
+
+
 MAX_DAMPING_RATIO = 1.0
 """Largest structural damping ratio of a panel mode (critical damping)."""
 MAX_ALTITUDE = 1e9
@@ -504,17 +542,7 @@ def _panel(table: Any, path: str, hub: HubParams, source: str | None) -> PanelPa
         )
     else:
         root_offset = hub.size["xy".index(side[1])] / 2
-    ranges = {
-        "length": LENGTH_RANGE,
-        "width": LENGTH_RANGE,
-        "mass": MASS_RANGE,
-        "bending_stiffness": STIFFNESS_RANGE,
-        "torsional_stiffness": STIFFNESS_RANGE,
-    }
-    positive = {
-        key: take_float(table, key, path, positive=True, minimum=low, maximum=high, source=source)
-        for key, (low, high) in ranges.items()
-    }
+    positive = take_beam_properties(table, path, source)
     modes = {
         key: take_int(table, key, path, default=1, minimum=1, maximum=MAX_MODES, source=source)
         for key in ("bending_modes", "torsion_modes")
