@@ -293,6 +293,10 @@ def run_in_process(command: str, config: Path) -> tuple[int, str, str]:
 
 def _write(tmp: Path, case_seed: int) -> tuple[Path, str]:
     name, document, changes = draw(case_seed)
+    # The examples' modal data files (examples/modal_antenna.toml reads one beside it).
+    for data in EXAMPLES.glob("*.csv"):
+        if not (tmp / data.name).exists():
+            (tmp / data.name).write_bytes(data.read_bytes())
     config = tmp / f"case-{case_seed}.toml"
     config.write_text(dumps(document))
     return config, f"seed {case_seed}, {name}: {'; '.join(changes)}"
@@ -342,7 +346,7 @@ def test_config_fuzz(fuzz_long, tmp_path_factory):
     assert tally["simulate", "exit 0"] > 0 and tally["design", "exit 2"] > 0
 
 
-SUBPROCESS_SEEDS = (1, 2)  # a config that runs, one refused (eosat: orbit = -0.0)
+SUBPROCESS_SEEDS = (1, 2)  # minisat with a bad campaign bound; eosat refused (bending_modes = -0.0)
 
 
 def test_config_fuzz_subprocess(tmp_path):
