@@ -448,3 +448,31 @@ def test_paper_spacecraft_with_modal_panels_reproduces_its_table_1(panel_fe):
         got = analysis.mode(name).eigenvalue
         assert float(f"{got.real:.2e}") == pytest.approx(published.real, abs=1e-12), name
         assert float(f"{got.imag:.2e}") == pytest.approx(published.imag, abs=1e-12), name
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "words"),
+    [
+        ("bad.csv", "frequency_hz,Tx,Ty\n1.0,0,0\n", "needs the columns"),
+        ("bad.csv", "frequency,Tx,Ty,Tz,Rx,Ry,Rz\n-1,0,0,0,0,0,0\n", "frequencies positive"),
+        ("bad.csv", "frequency,Tx,Ty,Tz,Rx,Ry,Rz\n1,0,x,0,0,0,0\n", "must be a number"),
+        ("bad.f06", "nothing here\n", "table not found"),
+        ("Flex_Bad.txt", "<<< 42 >>>\nFlex_Bad ! Description\n1 ! Number of Flex Modes\n",
+         "section not found"),
+    ],
+)  # fmt: skip
+def test_bad_modal_data_files_name_the_file(tmp_path, name, text, words):
+    (tmp_path / name).write_text(text)
+    extra = {"damping_ratios": "0.005"} if name.endswith(".f06") else {}
+    path = _antenna_config(tmp_path, name, **extra)
+    with pytest.raises(ConfigError, match=words) as info:
+        read_config(path)
+    assert info.value.source == str(tmp_path / name)
+
+
+def test_missing_modal_data_file_names_the_config_key(tmp_path):
+    path = _antenna_config(tmp_path, "nowhere.csv")
+    with pytest.raises(ConfigError, match="cannot be read") as info:
+        read_config(path)
+    assert info.value.key == "appendages[0].modal_data"
+    assert info.value.source == str(path)
