@@ -58,7 +58,7 @@ REPRODUCTIONS = ("paper",)
 def _design(section: Mapping[str, Any], params: SpacecraftParams, source: str) -> Any:
     from flexsat.design.options import options_from_config
 
-    return options_from_config(section, source)
+    return options_from_config(section, source, tuple(a.name for a in params.appendages))
 
 
 def _simulation(section: Mapping[str, Any], params: SpacecraftParams, source: str) -> Any:

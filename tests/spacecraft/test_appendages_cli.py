@@ -3,6 +3,7 @@ examples/modal_antenna.toml, as subprocesses."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -88,7 +89,12 @@ def test_design_decouples_from_the_antenna_by_name(tmp_path):
     (tmp_path / "antenna_modes.csv").write_bytes(
         (EXAMPLE.parent / "antenna_modes.csv").read_bytes()
     )
-    study = load(bad)
+    with pytest.raises(ConfigError, match="one of pitch, yaw, bending, torsion, antenna") as info:
+        load(bad)
+    assert info.value.key == "design.decoupling.roll" and info.value.value == "dish"
+    # Options made in Python are checked against the spacecraft by the design.
+    study = load(EXAMPLE)
+    options = dataclasses.replace(study.design, decoupling={"roll": ("dish",)})
     with pytest.raises(ConfigError, match="neither a coordinate kind nor an appendage") as info:
-        design(study.spacecraft, study.design)
+        design(study.spacecraft, options)
     assert info.value.key == "design.decoupling.roll" and info.value.value == "dish"

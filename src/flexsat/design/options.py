@@ -9,7 +9,7 @@ kinds its mode must not move (default: the paper's Table 3).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -158,7 +158,9 @@ def _requirement_entry(
     return Requirement(settling, overshoot)
 
 
-def _decoupling(section: Mapping[str, Any], source: str | None) -> dict[str, tuple[str, ...]]:
+def _decoupling(
+    section: Mapping[str, Any], source: str | None, appendages: Sequence[str]
+) -> dict[str, tuple[str, ...]]:
     rules = dict(TABLE_3)
     table = take_table(section, "decoupling", "design", default={}, source=source)
     reject_unknown(table, AXES, "design.decoupling", source)
@@ -167,14 +169,12 @@ def _decoupling(section: Mapping[str, Any], source: str | None) -> dict[str, tup
         if not isinstance(kinds, list) or not all(isinstance(k, str) for k in kinds):
             raise ConfigError(where, kinds, "must be an array of coordinate kinds", source)
         for kind in kinds:
-            # Anything but a kind is an appendage's name, checked against the spacecraft by
-            # flexsat.design.design.
-            if kind == axis or not (kind in COORDINATE_KINDS or kind.isidentifier()):
-                allowed = ", ".join(k for k in COORDINATE_KINDS if k != axis)
+            if kind == axis or not (kind in COORDINATE_KINDS or kind in appendages):
+                allowed = ", ".join([*(k for k in COORDINATE_KINDS if k != axis), *appendages])
                 raise ConfigError(
                     where,
                     kind,
-                    f"unknown coordinate kind (one of {allowed}, or an appendage's name)",
+                    f"unknown coordinate kind or appendage (one of {allowed})",
                     source,
                 )
         rules[axis] = tuple(kinds)
@@ -193,7 +193,9 @@ def _real(table: Mapping[str, Any], axis: str, source: str | None) -> float:
     return value
 
 
-def options_from_config(section: Mapping[str, Any], source: str | None = None) -> DesignOptions:
+def options_from_config(
+    section: Mapping[str, Any], source: str | None = None, appendages: Sequence[str] = ()
+) -> DesignOptions:
     """Validate a ``[design]`` section and return its options.
 
     Parameters
@@ -202,6 +204,8 @@ def options_from_config(section: Mapping[str, Any], source: str | None = None) -
         The ``[design]`` table (``Config.sections["design"]``).
     source : str, optional
         The config file, for messages.
+    appendages : sequence of str, optional
+        The spacecraft's appendage names, which ``[design.decoupling]`` may name.
 
     Returns
     -------
@@ -288,7 +292,7 @@ def options_from_config(section: Mapping[str, Any], source: str | None = None) -
             section, "bending_damping", "design", default=0.05, positive=True, maximum=0.99,
             source=source,
         ),
-        decoupling=_decoupling(section, source),
+        decoupling=_decoupling(section, source, appendages),
         rtol=take_float(
             section, "fit_tolerance", "design", default=1e-6, positive=True, maximum=0.1,
             source=source,
