@@ -384,6 +384,7 @@ def modal_document(panel_fe) -> dict:
         (lambda t: t.update(colour="red"), "appendages[0].colour", "unknown key"),
         (lambda t: t.update(reference=[0.0, 2.0, 0.0]), "appendages[0].reference", "parallel"),
         (lambda t: t.update(name="a.b"), "appendages[0].name", "letters"),
+        (lambda t: t.update(name="torsion"), "appendages[0].name", "coordinate kind"),
         (lambda t: t.update(kinds=["bending", "twist", "x"]), "appendages[0].kinds[1]", "bending"),
         (lambda t: t.update(modes=9), "appendages[0].modes", "at most 3"),
         (lambda t: t.update(frequencies_hz=[1.0]), "appendages[0]", "exactly one"),

@@ -51,7 +51,7 @@ from flexsat.config import (
     take_str,
 )
 from flexsat.errors import ConfigError
-from flexsat.names import PARTICIPATION_ROWS
+from flexsat.names import COORDINATE_KINDS, PARTICIPATION_ROWS
 from flexsat.spacecraft.modal_files import (
     FORMATS,
     ModalData,
@@ -366,6 +366,9 @@ def _orientation(table: Mapping[str, Any], path: str, source: str | None) -> np.
     return _frame(axis, reference, path, source)
 
 
+# Positions (interface, centre of mass) within the lengths' range, m.
+_POSITION = {"minimum": -1e6, "maximum": 1e6}
+
 _COMMON_KEYS = ("name", "kind", "interface", "rotation", "axis", "reference", "angle")
 _MODAL_KEYS = (
     "mass",
@@ -430,12 +433,13 @@ def appendages_from_config(value: Any, source: str | None) -> tuple[Appendage, .
 
 def _name(table: Mapping[str, Any], path: str, source: str | None) -> str:
     name = take_str(table, "name", path, source=source)
-    if not name or not all(c.isalnum() or c == "_" for c in name) or name[0].isdigit():
+    if not name.isidentifier() or name in COORDINATE_KINDS:
         raise ConfigError(
             f"{path}.name",
             name,
-            "must be a name of letters, digits and '_' not starting with a digit (it names the "
-            "appendage's coordinates, <name>.mode1, ...)",
+            "must be a name of letters, digits and '_' not starting with a digit, and not a "
+            "coordinate kind (it names the appendage's coordinates, <name>.mode1, ..., and "
+            "[design.decoupling] rules)",
             source,
         )
     return name
@@ -447,7 +451,9 @@ def _appendage(table: Mapping[str, Any], path: str, source: str | None) -> Appen
         table, (*_COMMON_KEYS, *(_MODAL_KEYS if kind == "modal" else _BEAM_KEYS)), path, source
     )
     name = _name(table, path, source)
-    interface = np.array(take_floats(table, "interface", path, length=3, source=source))
+    interface = np.array(
+        take_floats(table, "interface", path, length=3, **_POSITION, source=source)
+    )
     orientation = _orientation(table, path, source)
     angle = math.radians(
         take_float(table, "angle", path, default=0.0, minimum=-360, maximum=360, source=source)
@@ -456,7 +462,15 @@ def _appendage(table: Mapping[str, Any], path: str, source: str | None) -> Appen
         return _beam(table, path, name, interface, orientation, angle, source)
     mass = take_float(table, "mass", path, positive=True, minimum=1e-6, maximum=1e6, source=source)
     centre = np.array(
-        take_floats(table, "centre_of_mass", path, length=3, default=(0.0, 0.0, 0.0), source=source)
+        take_floats(
+            table,
+            "centre_of_mass",
+            path,
+            length=3,
+            default=(0.0, 0.0, 0.0),
+            **_POSITION,
+            source=source,
+        )
     )
     inertia = _inertia(table, path, source)
     data = _modal_data(table, path, source)
