@@ -23,20 +23,11 @@ import numpy as np
 import pytest
 from fe_beam import EXAMPLES, FEModes, antenna, clamped_beam
 from regenerate import HERE as REFERENCE
-from regenerate import models, state
+from regenerate import PANEL, models, state
 
 from flexsat import modal
 from flexsat.errors import ConfigError
 from flexsat.spacecraft import build, parse_config, perturb, read_config
-
-PANEL = {
-    "length": 2.0,
-    "width": 0.266,
-    "mass": 2.618,
-    "bending_stiffness": 1.3e3,
-    "torsional_stiffness": 2.0e3,
-    "damping_ratio": 0.005,
-}
 
 
 def _base(**hub: object) -> dict:

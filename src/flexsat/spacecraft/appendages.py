@@ -63,6 +63,7 @@ from flexsat.spacecraft.modes import MAX_MODES, mode_integrals
 
 __all__ = [
     "APPENDAGE_KINDS",
+    "BEAM_KEYS",
     "Appendage",
     "AppendageBlocks",
     "appendage_blocks",
@@ -384,7 +385,7 @@ _MODAL_KEYS = (
     "format",
     "modes",
 )
-_BEAM_KEYS = (
+BEAM_KEYS = (
     "length",
     "width",
     "mass",
@@ -394,6 +395,7 @@ _BEAM_KEYS = (
     "bending_modes",
     "torsion_modes",
 )
+"""Keys of a uniform beam, shared by a beam appendage and a ``[[panels]]`` panel."""
 
 
 def appendages_from_config(value: Any, source: str | None) -> tuple[Appendage, ...]:
@@ -448,7 +450,7 @@ def _name(table: Mapping[str, Any], path: str, source: str | None) -> str:
 def _appendage(table: Mapping[str, Any], path: str, source: str | None) -> Appendage:
     kind = take_choice(table, "kind", APPENDAGE_KINDS, path, source=source)
     reject_unknown(
-        table, (*_COMMON_KEYS, *(_MODAL_KEYS if kind == "modal" else _BEAM_KEYS)), path, source
+        table, (*_COMMON_KEYS, *(_MODAL_KEYS if kind == "modal" else BEAM_KEYS)), path, source
     )
     name = _name(table, path, source)
     interface = np.array(

@@ -29,7 +29,7 @@ from flexsat.config import (
 )
 from flexsat.errors import ConfigError
 from flexsat.names import AXES, FLEXIBLE_KINDS
-from flexsat.spacecraft.appendages import Appendage, appendages_from_config
+from flexsat.spacecraft.appendages import BEAM_KEYS, Appendage, appendages_from_config
 from flexsat.spacecraft.modes import MAX_MODES
 from flexsat.spacecraft.wheels import WheelArray, wheels_from_config
 
@@ -496,18 +496,7 @@ def _orbit(table: Mapping[str, Any], source: str | None) -> OrbitParams:
     return OrbitParams(rate=rate)
 
 
-_PANEL_KEYS = (
-    "side",
-    "length",
-    "width",
-    "mass",
-    "bending_stiffness",
-    "torsional_stiffness",
-    "damping_ratio",
-    "bending_modes",
-    "torsion_modes",
-    "root_offset",
-)
+_PANEL_KEYS = ("side", *BEAM_KEYS, "root_offset")
 
 
 def _panels(value: Any, hub: HubParams, source: str | None) -> tuple[PanelParams, ...]:

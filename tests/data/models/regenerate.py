@@ -18,17 +18,19 @@ HERE = Path(__file__).resolve().parent
 EXAMPLES = HERE.parents[2] / "examples"
 
 
+PANEL = {
+    "length": 2.0,
+    "width": 0.266,
+    "mass": 2.618,
+    "bending_stiffness": 1.3e3,
+    "torsional_stiffness": 2.0e3,
+    "damping_ratio": 0.005,
+}
+"""The minisat panel (without its side), lightly damped."""
+
+
 def _panel(side: str, **changes: object) -> dict:
-    table = {
-        "side": side,
-        "length": 2.0,
-        "width": 0.266,
-        "mass": 2.618,
-        "bending_stiffness": 1.3e3,
-        "torsional_stiffness": 2.0e3,
-        "damping_ratio": 0.005,
-    }
-    return {**table, **changes}
+    return {"side": side, **PANEL, **changes}
 
 
 def _document(panels: list[dict]) -> dict:
