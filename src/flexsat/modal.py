@@ -212,9 +212,10 @@ class ModalAnalysis:
             lines.append("")
             lines.append("Effective mass of the retained modes: share of each appendage's rigid")
             lines.append("mass and inertia about its interface, along its own axes")
-            lines.append("  " + "".join(f"{d:>8}" for d in ("", *PARTICIPATION_ROWS)))
+            width = max(len(name) for name in self.retained)
+            lines.append("  " + " " * width + "".join(f"{d:>8}" for d in PARTICIPATION_ROWS))
             for name, shares in self.retained.items():
-                lines.append(f"  {name:>8}" + "".join(f"{v:8.1%}" for v in shares))
+                lines.append(f"  {name:<{width}}" + "".join(f"{v:8.1%}" for v in shares))
         if self.note:
             lines.append("")
             lines.append(f"Note: {self.note}.")

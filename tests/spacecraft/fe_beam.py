@@ -7,8 +7,9 @@ mass-normalised (``scipy.linalg.eigh``) and the participation factors are ``L = 
 ``R`` the rigid motions of the nodes about the interface (rows Tx, Ty, Tz, Rx, Ry, Rz; axial
 motion is not modelled, so ``Tx`` is zero).
 
-``python tests/spacecraft/fe_beam.py`` writes ``examples/antenna_modes.csv`` (the example's
-modal data) from :func:`antenna`.
+``python tests/spacecraft/fe_beam.py`` writes the examples' modal data:
+``examples/antenna_modes.csv`` from :func:`antenna` and ``examples/eosat_panel_modes.csv`` from
+:func:`eosat_panel`.
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ def _bending(length, ei, density, elements, tip_mass, tip_inertia, plane):
     sign = -1.0 if plane == "z" else 1.0
     translation = np.where(slope, 0.0, 1.0)
     rotation = sign * np.where(slope, 1.0, x)
-    return _modes(k, m, 2, np.column_stack([translation, rotation]))
+    return _modes(k, m, 2, np.column_stack([translation, rotation]), -2)
 
 
 def _torsion(length, gj, polar_density, elements, tip_inertia):
@@ -89,12 +90,14 @@ def _torsion(length, gj, polar_density, elements, tip_inertia):
         k[s, s] += gj / h * np.array([[1, -1], [-1, 1]])
         m[s, s] += polar_density * h / 6 * np.array([[2, 1], [1, 2]])
     m[-1, -1] += tip_inertia
-    return _modes(k, m, 1, np.ones((n, 1)))
+    return _modes(k, m, 1, np.ones((n, 1)), -1)
 
 
-def _modes(k, m, clamped, rigid):
+def _modes(k, m, clamped, rigid, tip):
     free = slice(clamped, None)
     w2, phi = scipy.linalg.eigh(k[free, free], m[free, free])
+    # Each mode's sign fixed (tip deflection or twist positive), whatever the LAPACK.
+    phi = phi * np.sign(phi[tip])
     shapes = np.zeros((k.shape[0], len(w2)))
     shapes[free] = phi
     return np.sqrt(w2), shapes.T @ m @ rigid, rigid.T @ m @ rigid
@@ -195,14 +198,24 @@ def antenna() -> FEModes:
     )
 
 
-def write_antenna_csv(path: Path) -> None:
-    """Write :func:`antenna`'s modes as a flexsat modal CSV."""
-    modes = antenna()
+def eosat_panel() -> FEModes:
+    """A panel of examples/eosat.toml (5 m, 12 kg, 1.5 m wide, EI 273 N m^2, GJ 420 N m^2):
+    four bending and two torsion modes."""
+    return clamped_beam(5.0, 12.0, 1.5, 273.0, 420.0, bending=4, torsion=2)
+
+
+def write_csv(path: Path, modes: FEModes, what: str, inertia_z: float | None = None) -> None:
+    """Write FE modes as a flexsat modal CSV, with a comment saying what they are.
+
+    ``inertia_z`` replaces the rigid inertia about z in the comment (a plate's in-plane width
+    term, which the beam model leaves out).
+    """
     mass, centre, ixx, iyy, izz = modes.rigid
+    izz = izz if inertia_z is None else inertia_z
     lines = [
-        "# Clamped modes of the example antenna (tests/spacecraft/fe_beam.py: a 1.2 m boom of",
-        "# 40 Euler-Bernoulli elements with a 2 kg dish at the tip), mass-normalised.",
-        f"# Rigid: mass {mass:.6g} kg, centre of mass {centre:.6g} m along the boom, inertia",
+        f"# Clamped modes of {what}, by tests/spacecraft/fe_beam.py",
+        "# (Euler-Bernoulli elements), mass-normalised, about the interface in its own axes.",
+        f"# Rigid: mass {mass:.6g} kg, centre of mass {centre:.6g} m along x, principal inertias",
         f"# about it {ixx:.6g}, {iyy:.6g}, {izz:.6g} kg m^2.",
         "frequency_hz,damping_ratio,kind,Tx,Ty,Tz,Rx,Ry,Rz",
     ]
@@ -213,4 +226,12 @@ def write_antenna_csv(path: Path) -> None:
 
 
 if __name__ == "__main__":
-    write_antenna_csv(EXAMPLES / "antenna_modes.csv")
+    write_csv(
+        EXAMPLES / "antenna_modes.csv", antenna(), "the example antenna (a 1.2 m boom, 2 kg dish)"
+    )
+    write_csv(
+        EXAMPLES / "eosat_panel_modes.csv",
+        eosat_panel(),
+        "an eosat solar panel (5 m, 12 kg)",
+        inertia_z=25.0 + 12.0 * 1.5**2 / 12,
+    )
