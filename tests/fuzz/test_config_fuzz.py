@@ -346,7 +346,7 @@ def test_config_fuzz(fuzz_long, tmp_path_factory):
     assert tally["simulate", "exit 0"] > 0 and tally["design", "exit 2"] > 0
 
 
-SUBPROCESS_SEEDS = (1, 2)  # minisat with a bad campaign bound; eosat refused (bending_modes = -0.0)
+SUBPROCESS_SEEDS = (58, 23)  # paper with another roll eigenvalue runs; minisat refused (inertia)
 
 
 def test_config_fuzz_subprocess(tmp_path):
