@@ -1,4 +1,5 @@
-"""Spacecraft model: parameters from TOML, assumed modes, M, D, G, K, nonlinear dynamics.
+"""Spacecraft model: parameters from TOML, assumed modes, appendages' modal data, M, D, G, K,
+nonlinear dynamics.
 
 ``read_config`` validates a config, ``build`` makes a :class:`Spacecraft` of its parameters
 (``flexsat.load`` does both), ``perturb`` changes physical parameters (the registry of
@@ -8,6 +9,12 @@
 
 from __future__ import annotations
 
+from flexsat.spacecraft.appendages import (
+    Appendage,
+    appendage_blocks,
+    beam_appendage,
+    effective_mass_fractions,
+)
 from flexsat.spacecraft.assemble import Matrices, matrices
 from flexsat.spacecraft.calibrate import OrbitRates, orbital_calibration, required_orbit_rates
 from flexsat.spacecraft.dynamics import (
@@ -16,6 +23,7 @@ from flexsat.spacecraft.dynamics import (
     stack_arrays,
     state_space,
 )
+from flexsat.spacecraft.modal_files import ModalData, read_modal_data
 from flexsat.spacecraft.model import EFFECTIVE_NOTE, Spacecraft, batch_arrays, build, load
 from flexsat.spacecraft.parameters import (
     PARAMETERS,
@@ -45,11 +53,13 @@ __all__ = [
     "EFFECTIVE_NOTE",
     "PARAMETERS",
     "REGISTRY",
+    "Appendage",
     "Calibration",
     "Config",
     "DynamicsArrays",
     "HubParams",
     "Matrices",
+    "ModalData",
     "OrbitParams",
     "OrbitRates",
     "PanelParams",
@@ -59,9 +69,12 @@ __all__ = [
     "StructureParams",
     "WheelArray",
     "WheelParams",
+    "appendage_blocks",
     "batch_arrays",
+    "beam_appendage",
     "build",
     "circular_orbit_rate",
+    "effective_mass_fractions",
     "load",
     "matrices",
     "nonlinear_dynamics",
@@ -71,6 +84,7 @@ __all__ = [
     "perturb",
     "pyramid_axes",
     "read_config",
+    "read_modal_data",
     "register",
     "required_orbit_rates",
     "stack_arrays",

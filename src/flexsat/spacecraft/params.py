@@ -1,7 +1,8 @@
 """Spacecraft parameters: frozen, validated objects read from the TOML config.
 
-The spacecraft sections of a config are ``[hub]``, ``[orbit]``, ``[[panels]]``, ``[wheels]``,
-``[calibration]`` and ``[structure]`` (the last an alternative to ``[hub]`` and ``[[panels]]``),
+The spacecraft sections of a config are ``[hub]``, ``[orbit]``, ``[[panels]]``,
+``[[appendages]]`` (:mod:`flexsat.spacecraft.appendages`), ``[wheels]``, ``[calibration]`` and
+``[structure]`` (the last an alternative to ``[hub]``, ``[[panels]]`` and ``[[appendages]]``),
 plus the top-level ``name``. The other known sections (``[design]``, ``[simulation]``,
 ``[robustness]``, ``[campaign]``) belong to other modules and are returned raw in
 :attr:`Config.sections`. Every key is documented in ``docs/config.md``.
