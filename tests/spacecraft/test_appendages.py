@@ -230,14 +230,25 @@ def test_linearisation_is_the_jacobian_of_the_nonlinear_dynamics(example):
 
 
 def test_drive_angle_batch_equals_one_by_one(example):
-    from flexsat.spacecraft import matrices
+    from flexsat.errors import InputError
+    from flexsat.spacecraft import REGISTRY, batch_arrays, matrices, nonlinear_dynamics
 
     angles = np.array([0.0, 40.0, 90.0, 170.0])
     batch = matrices(example, {"antenna.angle": angles})
+    arrays = batch_arrays(example, {"antenna.angle": angles, "panels.mass": 2.7})
+    x, u = state(build(example).n_coordinates)
+    derivatives = nonlinear_dynamics(arrays, np.tile(x, (4, 1)), np.tile(u, (4, 1)))
     for i, angle in enumerate(angles):
         one = build(perturb(example, {"antenna.angle": float(angle)}))
         np.testing.assert_allclose(batch.mass[i], one.mass, rtol=1e-13, atol=1e-15)
         np.testing.assert_allclose(batch.stiffness[i], one.stiffness, rtol=1e-13, atol=1e-15)
+        both = build(perturb(example, {"antenna.angle": float(angle), "panels.mass": 2.7}))
+        np.testing.assert_allclose(derivatives[i], both.dynamics(0, x, u), rtol=1e-12, atol=1e-14)
+    # The registry resolves the family <appendage>.angle, in degrees.
+    assert "antenna.angle" in REGISTRY and REGISTRY["antenna.angle"].unit == "deg"
+    assert REGISTRY["antenna.angle"].get(perturb(example, {"antenna.angle": 30.0})) == 30.0
+    with pytest.raises(InputError, match="no appendage 'dish'"):
+        perturb(example, {"dish.angle": 10.0})
 
 
 # ---- readers -----------------------------------------------------------------------------------

@@ -33,7 +33,6 @@ clamped-free panel along any axis; its modal data are the assumed-mode integrals
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,8 +99,8 @@ class Appendage:
     orientation : ndarray, shape (3, 3)
         Appendage axes in body axes at drive angle 0 (columns x, y, z): ``v_body = R v_app``.
     angle : float or ndarray
-        Solar-array drive angle about the appendage's x axis, rad (an array of samples in the
-        batch assembly, parameter ``<name>.angle`` in degrees).
+        Solar-array drive angle about the appendage's x axis, deg (the parameter
+        ``<name>.angle``; an array of samples in the batch assembly).
     mass : float
         Total mass, kg.
     centre_of_mass : ndarray, shape (3,)
@@ -150,7 +149,7 @@ class Appendage:
     @property
     def attitude(self) -> np.ndarray:
         """Appendage axes in body axes at the drive angle, shape (3, 3)."""
-        return self.orientation @ axis_rotation(0, self.angle)
+        return self.orientation @ axis_rotation(0, np.radians(self.angle))
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,7 +212,7 @@ def appendage_blocks(appendage: Appendage) -> AppendageBlocks:
     Parameters
     ----------
     appendage : Appendage
-        Its ``angle`` may be an array of sampled drive angles (rad): the inertia and coupling
+        Its ``angle`` may be an array of sampled drive angles (deg): the inertia and coupling
         then carry its shape as leading axes.
 
     Returns
@@ -457,9 +456,7 @@ def _appendage(table: Mapping[str, Any], path: str, source: str | None) -> Appen
         take_floats(table, "interface", path, length=3, **_POSITION, source=source)
     )
     orientation = _orientation(table, path, source)
-    angle = math.radians(
-        take_float(table, "angle", path, default=0.0, minimum=-360, maximum=360, source=source)
-    )
+    angle = take_float(table, "angle", path, default=0.0, minimum=-360, maximum=360, source=source)
     if kind == "beam":
         return _beam(table, path, name, interface, orientation, angle, source)
     mass = take_float(table, "mass", path, positive=True, minimum=1e-6, maximum=1e6, source=source)
@@ -597,7 +594,7 @@ def beam_appendage(
     bending_modes, torsion_modes : int
         1 to :data:`flexsat.spacecraft.modes.MAX_MODES`.
     angle : float
-        Drive angle about the panel's axis, rad.
+        Drive angle about the panel's axis, deg.
 
     Returns
     -------

@@ -143,12 +143,12 @@ def _drive_angle(appendage: str) -> tuple[Callable, Callable]:
         raise InputError(f"{name}: this model has no appendage {appendage!r} (appendages: {known})")
 
     def get(params: SpacecraftParams) -> float:
-        return float(np.degrees(params.appendages[index(params)].angle))
+        return float(params.appendages[index(params)].angle)
 
     def set_(params: SpacecraftParams, value: Any) -> SpacecraftParams:
         i = index(params)
         changed = list(params.appendages)
-        changed[i] = dataclasses.replace(changed[i], angle=np.radians(value))
+        changed[i] = dataclasses.replace(changed[i], angle=value)
         return dataclasses.replace(params, appendages=tuple(changed))
 
     return get, set_
