@@ -203,29 +203,51 @@ def example():
     return read_config(EXAMPLES / "modal_antenna.toml").params
 
 
-def test_linearisation_is_the_jacobian_of_the_nonlinear_dynamics(example):
-    sc = build(perturb(example, {"antenna.angle": 35.0}))
-    a, b = sc.state_matrices()
-    n = a.shape[0]
+def _jacobian(sc) -> tuple[np.ndarray, np.ndarray]:
+    """Central-difference Jacobians of the nonlinear dynamics at the origin, by x and by u."""
+    n = 2 * sc.n_coordinates
     step = 1e-6
-    jacobian = np.empty((n, n))
+    by_x = np.empty((n, n))
     for j in range(n):
         dx = np.zeros(n)
         dx[j] = step
-        jacobian[:, j] = (sc.dynamics(0, dx, np.zeros(3)) - sc.dynamics(0, -dx, np.zeros(3))) / (
+        by_x[:, j] = (sc.dynamics(0, dx, np.zeros(3)) - sc.dynamics(0, -dx, np.zeros(3))) / (
             2 * step
         )
-    scale = np.max(np.abs(a), axis=0)
-    assert np.max(np.abs(jacobian - a) / scale) < 1e-7
     du = np.eye(3) * step
     x0 = np.zeros((3, n))
-    np.testing.assert_allclose(
-        (sc.dynamics(0, x0, du) - sc.dynamics(0, x0, -du)).T / (2 * step),
-        b,
-        atol=1e-9 * np.max(np.abs(b)),
-    )
+    by_u = (sc.dynamics(0, x0, du) - sc.dynamics(0, x0, -du)).T / (2 * step)
+    return by_x, by_u
+
+
+@pytest.mark.parametrize("interface", [(0.0, 0.0, 0.3), (0.2, -0.1, 0.3)])
+def test_linearisation_is_the_jacobian_of_the_nonlinear_dynamics(example, interface):
+    import dataclasses
+
+    moved = dataclasses.replace(example.appendages[0], interface=np.array(interface))
+    params = dataclasses.replace(example, appendages=(moved,))
+    sc = build(perturb(params, {"antenna.angle": 35.0}))
+    a, b = sc.state_matrices()
+    nq = sc.n_coordinates
+    by_x, by_u = _jacobian(sc)
+    bias = sc.dynamics(0, np.zeros(2 * nq), np.zeros(3))[nq : nq + 3]
+    products = min(abs(sc.mass[0, 1]), abs(sc.mass[0, 2]), abs(sc.mass[1, 2]))
+    if interface[:2] == (0.0, 0.0):
+        # On the yaw axis the axisymmetric antenna leaves J diagonal: Earth-pointing is an
+        # equilibrium and A is the Jacobian.
+        assert products < 1e-12 and np.max(np.abs(bias)) < 1e-20
+    else:
+        # Off the axes it gives J products of inertia: Earth-pointing is no equilibrium (the
+        # gravity-gradient torque n^2 (3 z x J z - y x J y) acts there), and the Jacobian also
+        # holds that torque's acceleration through the 3-2-1 kinematics, which A leaves out.
+        assert products > 1e-3 and np.max(np.abs(bias)) > 1e-8
+        by_x[nq, 1] -= bias[2]
+        by_x[nq + 1, 0] += bias[2]
+        by_x[nq + 2, 0] -= bias[1]
+    assert np.max(np.abs(by_x - a) / np.max(np.abs(a), axis=0)) < 1e-7
+    np.testing.assert_allclose(by_u, b, atol=1e-9 * np.max(np.abs(b)))
     # The drive angle turns the antenna's coupling to the hub.
-    assert np.max(np.abs(sc.mass[:3, 7:] - build(example).mass[:3, 7:])) > 0.1
+    assert np.max(np.abs(sc.mass[:3, 7:] - build(params).mass[:3, 7:])) > 0.1
     assert sc.coordinates[-6:] == tuple(f"antenna.mode{k}" for k in range(1, 7))
 
 
