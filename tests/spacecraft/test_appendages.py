@@ -236,11 +236,17 @@ def test_linearisation_is_the_jacobian_of_the_nonlinear_dynamics(example, interf
         # On the yaw axis the axisymmetric antenna leaves J diagonal: Earth-pointing is an
         # equilibrium and A is the Jacobian.
         assert products < 1e-12 and np.max(np.abs(bias)) < 1e-20
+        assert sc.note is None and not np.any(sc.equilibrium_torque)
     else:
         # Off the axes it gives J products of inertia: Earth-pointing is no equilibrium (the
         # gravity-gradient torque n^2 (3 z x J z - y x J y) acts there), and the Jacobian also
         # holds that torque's acceleration through the 3-2-1 kinematics, which A leaves out.
         assert products > 1e-3 and np.max(np.abs(bias)) > 1e-8
+        # Said by every output; the torque is the one the accelerations at rest come from.
+        assert "not an equilibrium" in sc.note
+        np.testing.assert_allclose(
+            np.linalg.solve(sc.mass, sc.input_matrix @ sc.equilibrium_torque)[:3], bias, rtol=1e-9
+        )
         by_x[nq, 1] -= bias[2]
         by_x[nq + 1, 0] += bias[2]
         by_x[nq + 2, 0] -= bias[1]

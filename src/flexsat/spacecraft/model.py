@@ -97,11 +97,35 @@ class Spacecraft:
 
     @property
     def note(self) -> str | None:
-        """What every output must say about this model (None for a physical model)."""
-        if not self.effective:
-            return None
-        extra = self.params.calibration.note if self.params.calibration else None
-        return f"{EFFECTIVE_NOTE} ({extra})" if extra else EFFECTIVE_NOTE
+        """What every output must say about this model (None for a physical model whose
+        Earth-pointing attitude is an equilibrium)."""
+        notes = []
+        if self.effective:
+            extra = self.params.calibration.note if self.params.calibration else None
+            notes.append(f"{EFFECTIVE_NOTE} ({extra})" if extra else EFFECTIVE_NOTE)
+        torque = float(np.linalg.norm(self.equilibrium_torque))
+        if torque > 0:
+            notes.append(
+                "Earth-pointing is not an equilibrium of this model: its products of inertia "
+                f"leave a gravity-gradient torque of {torque:.3g} N m there, which the linear "
+                "model leaves out and the wheels must hold"
+            )
+        return "; ".join(notes) or None
+
+    @property
+    def equilibrium_torque(self) -> np.ndarray:
+        """Torque on the body at rest in the Earth-pointing attitude, N m, shape (3,).
+
+        ``n^2 (3 z x J z - y x J y)``: zero for a diagonal inertia J; products of inertia (an
+        appendage off the body axes) leave it, and the wheels must hold it. Entries below
+        1e-12 of ``n^2 max |J|`` (rounding) are 0.
+        """
+        n = self.orbit_rate
+        inertia = self.mass[:3, :3]
+        y, z = np.eye(3)[1], np.eye(3)[2]
+        torque = n**2 * (3 * np.cross(z, inertia @ z) - np.cross(y, inertia @ y))
+        noise = 1e-12 * n**2 * float(np.max(np.abs(inertia)))
+        return np.where(np.abs(torque) > noise, torque, 0.0)
 
     def dynamics(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Nonlinear state derivative.
