@@ -9,33 +9,37 @@ the others are ``"bending"`` modes, named ``"bending <k>"`` or ``"torsion <k>"``
 dominant panel mode index k, with ``"symmetric"`` (both panels' coordinates in phase, the
 hub-coupled mode) or ``"antisymmetric"`` (in anti-phase, the hub at rest: the clamped panel
 frequency) when there are two panels. Panel coordinates follow the names of
-:func:`flexsat.spacecraft.assemble.coordinates` (``q<i>``, ``r<i>``, ``q<i>_<k>``, ...).
+:func:`flexsat.spacecraft.assemble.coordinates` (``q<i>``, ``r<i>``, ``q<i>_<k>``, ...). A mode
+held mostly by an appendage's coordinates (``antenna.mode2``) is named after it
+(``"antenna mode 2"``), or after a pair of appendages (``"left/right bending 1 symmetric"``)
+when the same coordinate of a second one holds a comparable share.
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from flexsat.errors import InputError
-from flexsat.names import AXES, COORDINATE_KINDS
+from flexsat.names import AXES, COORDINATE_KINDS, PARTICIPATION_ROWS
 
 if TYPE_CHECKING:
     import control
 
     from flexsat.spacecraft import Spacecraft
 
-__all__ = ["GROUPS", "ModalAnalysis", "Mode", "analyse", "modes"]
+__all__ = ["GROUPS", "ModalAnalysis", "ModalSweep", "Mode", "analyse", "modes", "sweep"]
 
 GROUPS = COORDINATE_KINDS
 """Coordinate groups, the columns of :attr:`ModalAnalysis.coupling` (the coordinate kinds)."""
 
 _PANEL_NAME = re.compile(r"^[qr](\d+)(?:_(\d+))?$")
+_APPENDAGE_NAME = re.compile(r"^(\w+)\.(mode|bending|torsion)(\d+)$")
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +113,11 @@ class ModalAnalysis:
         What an output must say about the model (None for a physical model).
     name : str
         The system's name.
+    retained : mapping of str to tuple of 6 float
+        Per appendage of the model, the share of its rigid mass and inertia (along Tx, Ty, Tz,
+        Rx, Ry, Rz of its own axes) that its retained modes carry
+        (:func:`flexsat.spacecraft.appendages.effective_mass_fractions`); empty without
+        appendages.
     """
 
     modes: tuple[Mode, ...]
@@ -117,6 +126,7 @@ class ModalAnalysis:
     effective: bool = False
     note: str | None = None
     name: str = ""
+    retained: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
 
     def mode(self, name: str) -> Mode:
         """The mode called ``name``.
@@ -169,6 +179,11 @@ class ModalAnalysis:
         }
         if self.note:
             document["note"] = self.note
+        if self.retained:
+            document["retained_effective_mass"] = {
+                "directions": list(PARTICIPATION_ROWS),
+                "appendages": {name: list(v) for name, v in self.retained.items()},
+            }
         return document
 
     def table(self) -> str:
@@ -193,6 +208,14 @@ class ModalAnalysis:
             for row in rows
         ]
         lines.insert(1, "  ".join("-" * w for w in widths))
+        if self.retained:
+            lines.append("")
+            lines.append("Effective mass of the retained modes: share of each appendage's rigid")
+            lines.append("mass and inertia about its interface, along its own axes")
+            width = max(len(name) for name in self.retained)
+            lines.append("  " + " " * width + "".join(f"{d:>8}" for d in PARTICIPATION_ROWS))
+            for name, shares in self.retained.items():
+                lines.append(f"  {name:<{width}}" + "".join(f"{v:8.1%}" for v in shares))
         if self.note:
             lines.append("")
             lines.append(f"Note: {self.note}.")
@@ -237,7 +260,10 @@ def modes(
     coordinate_kinds : sequence of str
         Kind of each coordinate: one of :data:`GROUPS`.
     mass : ndarray, optional
-        Mass matrix (nq, nq) or its diagonal (nq,): energy weights of the coordinates.
+        Mass matrix (nq, nq) or its diagonal (nq,): energy weights of the coordinates. The
+        full matrix also gives the flexible coordinates' coupling to the attitude (its first
+        three rows), which names a pair of appendages' modes symmetric when their momenta on
+        the hub add up.
 
     Returns
     -------
@@ -259,7 +285,9 @@ def modes(
         if kind not in GROUPS:
             raise InputError(f"coordinate kind {kind!r}: must be one of {', '.join(GROUPS)}")
     weights = np.ones(nq) if mass is None else np.asarray(mass, dtype=float)
+    hub_coupling = None
     if weights.ndim == 2:
+        hub_coupling = weights[:3]
         weights = np.diagonal(weights)
     eigenvalues, vectors = np.linalg.eig(a)
     scale = max(float(np.max(np.abs(eigenvalues))), 1.0)
@@ -293,7 +321,7 @@ def modes(
             lam = complex(lam.real, 0.0)
         frequency = abs(lam)
         vector = vectors[:, i] / np.linalg.norm(vectors[:, i])
-        name, kind = _name(energy[i], kinds, coordinates, vector[:nq])
+        name, kind = _name(energy[i], kinds, coordinates, vector[:nq], hub_coupling)
         found.append(
             Mode(
                 name=name,
@@ -322,13 +350,27 @@ def modes(
 
 
 def _name(
-    energy: np.ndarray, kinds: list[str], coordinates: list[str], position: np.ndarray
+    energy: np.ndarray,
+    kinds: list[str],
+    coordinates: list[str],
+    position: np.ndarray,
+    hub_coupling: np.ndarray | None = None,
 ) -> tuple[str, str]:
     group_energy = {g: energy[np.array(kinds) == g].sum() for g in GROUPS}
     group = max(GROUPS, key=lambda g: group_energy[g])
     if group in AXES:
         return group, "orbital"
     members = [i for i, k in enumerate(kinds) if k == group]
+    appendage = {i: _APPENDAGE_NAME.match(coordinates[i]) for i in members}
+    owners: dict[str, float] = {}
+    for i in members:
+        owner = appendage[i].group(1) if appendage[i] else ""
+        owners[owner] = owners.get(owner, 0.0) + energy[i]
+    owner = max(owners, key=lambda o: owners[o])
+    if owner:
+        name = _appendage_mode_name(energy, members, appendage, owner, position, hub_coupling)
+        return name, "bending"
+    members = [i for i in members if not appendage[i]]
     # Mode index k of each panel coordinate: from its name, else its order within the panel.
     index: dict[int, tuple[str, int]] = {}
     counters: dict[str, int] = {}
@@ -350,6 +392,51 @@ def _name(
         phase = (position[first] * np.conj(position[second])).real
         name += " symmetric" if phase > 0 else " antisymmetric"
     return name, "bending"
+
+
+# A mode's share that makes a second appendage's coordinate part of its name (a pair's mode).
+_PAIR_SHARE = 0.2
+
+
+def _appendage_mode_name(
+    energy: np.ndarray,
+    members: list[int],
+    appendage: dict[int, re.Match | None],
+    owner: str,
+    position: np.ndarray,
+    hub_coupling: np.ndarray | None,
+) -> str:
+    """``"<appendage> <label>"`` of the appendage coordinate holding most of the mode, e.g.
+    ``"antenna mode 2"``; ``"<a>/<b> <label> symmetric"`` when a second appendage's coordinate
+    of the same label holds a comparable share: symmetric when the two move the hub the same
+    way (their momenta on it add up, as a pair of panels' symmetric mode), antisymmetric when
+    they cancel; by the coordinates' phase without the coupling."""
+    own = [i for i in members if appendage[i] and appendage[i].group(1) == owner]
+    top = max(own, key=lambda i: energy[i])
+    label = (appendage[top].group(2), appendage[top].group(3))
+    total = sum(energy[i] for i in members)
+    partners = [
+        i
+        for i in members
+        if appendage[i]
+        and appendage[i].group(1) != owner
+        and (appendage[i].group(2), appendage[i].group(3)) == label
+        and energy[i] >= _PAIR_SHARE * total
+    ]
+    text = f"{label[0]} {label[1]}"
+    if len(partners) == 1:
+        other = partners[0]
+        pair = "/".join(sorted((owner, appendage[other].group(1))))
+        phase = (position[top] * np.conj(position[other])).real
+        if hub_coupling is not None:
+            alignment = float(hub_coupling[:, top] @ hub_coupling[:, other])
+            scale = float(
+                np.linalg.norm(hub_coupling[:, top]) * np.linalg.norm(hub_coupling[:, other])
+            )
+            if abs(alignment) > 1e-9 * scale:
+                phase *= np.sign(alignment)
+        return f"{pair} {text} {'symmetric' if phase > 0 else 'antisymmetric'}"
+    return f"{owner} {text}"
 
 
 def _assign_orbital(found: list[Mode]) -> list[Mode]:
@@ -415,18 +502,21 @@ def analyse(
     27.7
     """
     from flexsat.spacecraft import Spacecraft
+    from flexsat.spacecraft.appendages import effective_mass_fractions
 
     if isinstance(system, Spacecraft):
         a, _ = system.state_matrices()
-        found, coupling = modes(
-            a, system.state_names, system.coordinate_kinds, mass=np.diagonal(system.mass)
-        )
+        found, coupling = modes(a, system.state_names, system.coordinate_kinds, mass=system.mass)
         return ModalAnalysis(
             modes=found,
             coupling=coupling,
             effective=system.effective,
             note=system.note,
             name=system.name,
+            retained={
+                a.name: tuple(float(v) for v in effective_mass_fractions(a))
+                for a in system.params.appendages
+            },
         )
     names = list(system.state_labels)
     if coordinate_kinds is None:
@@ -446,3 +536,134 @@ def _kind_from_name(name: str) -> str:
     raise InputError(
         f"state {name!r}: cannot tell its coordinate kind from its name; pass coordinate_kinds"
     )
+
+
+@dataclass(frozen=True, eq=False)
+class ModalSweep:
+    """The open-loop modes over the values of one parameter (e.g. a solar-array drive angle).
+
+    Attributes
+    ----------
+    parameter : str
+        The swept parameter, e.g. ``"array_left.angle"``.
+    unit : str
+        Its unit (``"deg"`` for a drive angle).
+    values : ndarray, shape (n_values,)
+        The values swept.
+    analyses : tuple of ModalAnalysis
+        The modal analysis at each value.
+    """
+
+    parameter: str
+    unit: str
+    values: np.ndarray
+    analyses: tuple[ModalAnalysis, ...]
+
+    @property
+    def flexible_frequencies(self) -> np.ndarray:
+        """Natural frequencies of the flexible modes by rank, rad/s, shape (n_values, n_flexible).
+
+        Column j is the j-th lowest flexible mode at each value (modes can swap names as they
+        move; ranks cannot).
+        """
+        return np.array(
+            [
+                sorted(m.natural_frequency for m in a.modes if m.kind != "orbital")
+                for a in self.analyses
+            ]
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: ``{"parameter", "unit", "values", "flexible_frequencies", "points"}``."""
+        return {
+            "parameter": self.parameter,
+            "unit": self.unit,
+            "values": self.values.tolist(),
+            "flexible_frequencies": self.flexible_frequencies.tolist(),
+            "points": [a.as_dict() for a in self.analyses],
+        }
+
+    def table(self) -> str:
+        """Flexible natural frequencies (rad/s) by rank, one row per value (plain text)."""
+        frequencies = self.flexible_frequencies
+        head = f"{self.parameter} ({self.unit})"
+        width = max(len(head), 10)
+        ranks = "".join(f"{f'mode {j + 1}':>11}" for j in range(frequencies.shape[1]))
+        lines = [f"{head:>{width}}{ranks}", "-" * (width + 11 * frequencies.shape[1])]
+        for value, row in zip(self.values, frequencies, strict=True):
+            lines.append(f"{value:>{width}.6g}" + "".join(f"{f:11.4g}" for f in row))
+        lines.append("")
+        lines.append("Flexible modes by rank, natural frequency in rad/s; the names at each")
+        lines.append("value are in the JSON document (--json).")
+        return "\n".join(lines)
+
+    def plot(self, ax: Any = None) -> Any:
+        """Draw the flexible natural frequencies against the parameter.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw on (default: a new figure).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from flexsat.plotting import axes_grid
+
+        figure, axes = axes_grid(ax, (1, 1), (7.0, 4.5))
+        axis = axes[0, 0]
+        frequencies = self.flexible_frequencies
+        for j in range(frequencies.shape[1]):
+            axis.plot(self.values, frequencies[:, j], marker=".", label=f"mode {j + 1}")
+        axis.set_yscale("log")
+        axis.set_xlabel(f"{self.parameter} ({self.unit})")
+        axis.set_ylabel("natural frequency (rad/s)")
+        axis.set_title(f"{self.analyses[0].name}: flexible modes over {self.parameter}")
+        axis.grid(True, which="both", alpha=0.3)
+        axis.legend(fontsize=7, ncol=2)
+        return figure
+
+
+def sweep(params: Any, parameter: str, values: Sequence[float]) -> ModalSweep:
+    """Open-loop modal analysis of a spacecraft at each value of one parameter.
+
+    Parameters
+    ----------
+    params : SpacecraftParams
+        The nominal model.
+    parameter : str
+        A registered parameter (:data:`flexsat.spacecraft.PARAMETERS`) or an appendage's drive
+        angle ``<appendage>.angle`` (degrees).
+    values : sequence of float
+        The values, in the parameter's unit.
+
+    Returns
+    -------
+    ModalSweep
+
+    Raises
+    ------
+    InputError
+        For an unknown parameter, one the model does not have, or no values.
+
+    Examples
+    --------
+    >>> import flexsat
+    >>> from flexsat import modal
+    >>> from flexsat.study import bundled_example
+    >>> params = flexsat.load(bundled_example("modal_antenna.toml")).params
+    >>> result = modal.sweep(params, "antenna.angle", [0.0, 90.0])
+    >>> result.flexible_frequencies.shape
+    (2, 10)
+    """
+    from flexsat.spacecraft import build, perturb
+    from flexsat.spacecraft import parameter as lookup
+
+    values = np.asarray(values, dtype=float).reshape(-1)
+    if values.size == 0:
+        raise InputError(f"{parameter}: no values to sweep")
+    entry = lookup(parameter)
+    entry.get(params)
+    analyses = tuple(analyse(build(perturb(params, {parameter: v}))) for v in values)
+    return ModalSweep(parameter=parameter, unit=entry.unit, values=values, analyses=analyses)

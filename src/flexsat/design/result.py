@@ -10,7 +10,7 @@ import numpy as np
 
 from flexsat.design.options import DesignOptions
 from flexsat.ea import Assignment
-from flexsat.names import INPUT_NAMES
+from flexsat.names import INPUT_NAMES, signal_names
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -252,7 +252,7 @@ class Design:
         """
         import control
 
-        inputs = list(self.state_names)
+        inputs = signal_names(self.state_names)
         n = len(inputs)
         if self.integral_gain is None:
             return control.ss(
@@ -298,8 +298,8 @@ class Design:
         size = a.shape[0]
         return control.ss(
             a + b @ k, b, np.eye(n, size), np.zeros((n, 3)),
-            inputs=list(INPUT_NAMES), outputs=list(self.state_names),
-            states=[*self.state_names, *self.integrator_names],
+            inputs=list(INPUT_NAMES), outputs=signal_names(self.state_names),
+            states=signal_names([*self.state_names, *self.integrator_names]),
             name=f"{self.name} closed loop",
         )  # fmt: skip
 
@@ -315,10 +315,11 @@ class Design:
                 f"{_damping(m.damping):>10}{m.natural_frequency:>12.4g}"
             )
         lines += ["", f"Gain K (u = K x), {self.gain.shape[0]} x {self.gain.shape[1]}:"]
-        width = max(len(s) for s in self.state_names)
-        lines.append(" " * 4 + "".join(f"{s:>{max(width, 11)}}" for s in self.state_names))
+        # A space between columns, also for long names (an appendage's antenna.mode1_dot).
+        width = max(max(len(s) for s in self.state_names) + 1, 11)
+        lines.append(" " * 4 + "".join(f"{s:>{width}}" for s in self.state_names))
         for name, row in zip(INPUT_NAMES, self.gain, strict=False):
-            lines.append(f"{name:<4}" + "".join(f"{x:>{max(width, 11)}.3e}" for x in row))
+            lines.append(f"{name:<4}" + "".join(f"{x:>{width}.3e}" for x in row))
         if self.integral_gain is not None:
             lines += ["", "Integral gain K_i (u = K x + K_i z, z' = attitude error), 3 x 3:"]
             lines.append(" " * 4 + "".join(f"{s:>11}" for s in self.integrator_names))

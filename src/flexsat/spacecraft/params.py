@@ -1,7 +1,8 @@
 """Spacecraft parameters: frozen, validated objects read from the TOML config.
 
-The spacecraft sections of a config are ``[hub]``, ``[orbit]``, ``[[panels]]``, ``[wheels]``,
-``[calibration]`` and ``[structure]`` (the last an alternative to ``[hub]`` and ``[[panels]]``),
+The spacecraft sections of a config are ``[hub]``, ``[orbit]``, ``[[panels]]``,
+``[[appendages]]`` (:mod:`flexsat.spacecraft.appendages`), ``[wheels]``, ``[calibration]`` and
+``[structure]`` (the last an alternative to ``[hub]``, ``[[panels]]`` and ``[[appendages]]``),
 plus the top-level ``name``. The other known sections (``[design]``, ``[simulation]``,
 ``[robustness]``, ``[campaign]``) belong to other modules and are returned raw in
 :attr:`Config.sections`. Every key is documented in ``docs/config.md``.
@@ -29,6 +30,7 @@ from flexsat.config import (
 )
 from flexsat.errors import ConfigError
 from flexsat.names import AXES, FLEXIBLE_KINDS
+from flexsat.spacecraft.appendages import BEAM_KEYS, Appendage, appendages_from_config
 from flexsat.spacecraft.modes import MAX_MODES
 from flexsat.spacecraft.wheels import WheelArray, wheels_from_config
 
@@ -49,6 +51,7 @@ __all__ = [
     "circular_orbit_rate",
     "parse_config",
     "read_config",
+    "take_beam_properties",
 ]
 
 EARTH_MU = 3.986004418e14
@@ -80,6 +83,43 @@ INERTIA_RANGE = (1e-6, 1e12)
 """Hub principal moments of inertia, kg m^2."""
 STIFFNESS_RANGE = (1e-6, 1e12)
 """Panel bending (EI) and torsional (GJ) stiffness, N m^2."""
+PANEL_RANGES = {
+    "length": LENGTH_RANGE,
+    "width": LENGTH_RANGE,
+    "mass": MASS_RANGE,
+    "bending_stiffness": STIFFNESS_RANGE,
+    "torsional_stiffness": STIFFNESS_RANGE,
+}
+"""Ranges of a uniform panel's (or beam appendage's) required properties, SI."""
+
+
+def take_beam_properties(
+    table: Mapping[str, Any], path: str, source: str | None
+) -> dict[str, float]:
+    """The required properties of a uniform panel or beam appendage, checked against
+    :data:`PANEL_RANGES`.
+
+    Parameters
+    ----------
+    table : mapping
+        A ``[[panels]]`` or beam ``[[appendages]]`` table.
+    path : str
+        Its dotted path, for messages.
+    source : str or None
+        The config file, for messages.
+
+    Returns
+    -------
+    dict
+        ``length``, ``width`` (m), ``mass`` (kg), ``bending_stiffness``,
+        ``torsional_stiffness`` (N m^2).
+    """
+    return {
+        key: take_float(table, key, path, positive=True, minimum=low, maximum=high, source=source)
+        for key, (low, high) in PANEL_RANGES.items()
+    }
+
+
 MAX_DAMPING_RATIO = 1.0
 """Largest structural damping ratio of a panel mode (critical damping)."""
 MAX_ALTITUDE = 1e9
@@ -232,6 +272,9 @@ class SpacecraftParams:
         The hub (None for a ``[structure]`` model).
     panels : tuple of PanelParams
         Zero or more panels (empty for a rigid spacecraft or a ``[structure]`` model).
+    appendages : tuple of Appendage
+        Appendages given by their clamped modes or as beams along any axis
+        (``[[appendages]]``, :mod:`flexsat.spacecraft.appendages`), after the panels.
     wheels : WheelArray or None
         The reaction wheels (``flexsat.spacecraft.wheels``), if given.
     calibration : Calibration or None
@@ -247,6 +290,7 @@ class SpacecraftParams:
     wheels: WheelArray | None = None
     calibration: Calibration | None = None
     structure: StructureParams | None = None
+    appendages: tuple[Appendage, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -302,7 +346,16 @@ def read_config(path: str | Path) -> Config:
     return parse_config(document, source=str(path), default_name=path.stem)
 
 
-_SPACECRAFT_KEYS = ("name", "hub", "orbit", "panels", "wheels", "calibration", "structure")
+_SPACECRAFT_KEYS = (
+    "name",
+    "hub",
+    "orbit",
+    "panels",
+    "appendages",
+    "wheels",
+    "calibration",
+    "structure",
+)
 
 STUDY_KEYS = ("reproduces",)
 """Top-level keys that are not the spacecraft's and not sections: read by :func:`flexsat.study.load`
@@ -337,10 +390,13 @@ def parse_config(
     if "calibration" in document:
         calibration = _calibration(take_table(document, "calibration", source=source), source)
     if "structure" in document:
-        for key in ("hub", "panels"):
+        for key in ("hub", "panels", "appendages"):
             if key in document:
                 raise ConfigError(
-                    key, None, "give either [structure] or [hub] and [[panels]], not both", source
+                    key,
+                    None,
+                    "give either [structure] or [hub] with [[panels]] / [[appendages]], not both",
+                    source,
                 )
         structure = _structure(take_table(document, "structure", source=source), source)
         params = SpacecraftParams(
@@ -349,8 +405,17 @@ def parse_config(
     else:
         hub = _hub(take_table(document, "hub", source=source), source)
         panels = _panels(document.get("panels", []), hub, source)
+        appendages = ()
+        if "appendages" in document:
+            appendages = appendages_from_config(document["appendages"], source)
         params = SpacecraftParams(
-            name=name, orbit=orbit, hub=hub, panels=panels, wheels=wheels, calibration=calibration
+            name=name,
+            orbit=orbit,
+            hub=hub,
+            panels=panels,
+            wheels=wheels,
+            calibration=calibration,
+            appendages=appendages,
         )
     # Other owners validate their sections' contents; here only that each is a table.
     sections = {
@@ -432,18 +497,7 @@ def _orbit(table: Mapping[str, Any], source: str | None) -> OrbitParams:
     return OrbitParams(rate=rate)
 
 
-_PANEL_KEYS = (
-    "side",
-    "length",
-    "width",
-    "mass",
-    "bending_stiffness",
-    "torsional_stiffness",
-    "damping_ratio",
-    "bending_modes",
-    "torsion_modes",
-    "root_offset",
-)
+_PANEL_KEYS = ("side", *BEAM_KEYS, "root_offset")
 
 
 def _panels(value: Any, hub: HubParams, source: str | None) -> tuple[PanelParams, ...]:
@@ -478,17 +532,7 @@ def _panel(table: Any, path: str, hub: HubParams, source: str | None) -> PanelPa
         )
     else:
         root_offset = hub.size["xy".index(side[1])] / 2
-    ranges = {
-        "length": LENGTH_RANGE,
-        "width": LENGTH_RANGE,
-        "mass": MASS_RANGE,
-        "bending_stiffness": STIFFNESS_RANGE,
-        "torsional_stiffness": STIFFNESS_RANGE,
-    }
-    positive = {
-        key: take_float(table, key, path, positive=True, minimum=low, maximum=high, source=source)
-        for key, (low, high) in ranges.items()
-    }
+    positive = take_beam_properties(table, path, source)
     modes = {
         key: take_int(table, key, path, default=1, minimum=1, maximum=MAX_MODES, source=source)
         for key in ("bending_modes", "torsion_modes")
