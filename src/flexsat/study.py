@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from flexsat.design.observer import SensorOptions
     from flexsat.design.options import DesignOptions
     from flexsat.requirements import Requirements
+    from flexsat.tune.options import TuneOptions
     from flexsat.robustness.options import RobustnessOptions
     from flexsat.sim.options import SimulationOptions
     from flexsat.spacecraft import Config, Spacecraft, SpacecraftParams
@@ -97,6 +98,12 @@ def _requirements(section: Mapping[str, Any], params: SpacecraftParams, source: 
     return requirements_from_config(section, source)
 
 
+def _tune(section: Mapping[str, Any], params: SpacecraftParams, source: str) -> Any:
+    from flexsat.tune.options import tune_options_from_config
+
+    return tune_options_from_config(section, source)
+
+
 SECTIONS: Mapping[str, Callable[[Mapping[str, Any], SpacecraftParams, str], Any]] = {
     "design": _design,
     "simulation": _simulation,
@@ -105,6 +112,7 @@ SECTIONS: Mapping[str, Callable[[Mapping[str, Any], SpacecraftParams, str], Any]
     "implementation": _implementation,
     "sensors": _sensors,
     "requirements": _requirements,
+    "tune": _tune,
 }
 """The sections beside the spacecraft's, each with its validator ``(section, params, source)``;
 the :class:`Study` field of the same name holds the result. (Their names are also
@@ -140,6 +148,8 @@ class Study:
     requirements : Requirements or None
         ``[requirements]`` (what the controller must achieve, checked by the commands); None
         when absent.
+    tune : TuneOptions or None
+        ``[tune]`` (what ``flexsat tune`` improves); None when absent.
     reproduces : str or None
         The top-level ``reproduces`` (one of :data:`REPRODUCTIONS`): the published study this
         config reproduces, whose values the report shows beside its own; None when absent (the
@@ -157,6 +167,7 @@ class Study:
     implementation: ImplementationOptions | None = None
     sensors: SensorOptions | None = None
     requirements: Requirements | None = None
+    tune: TuneOptions | None = None
     reproduces: str | None = None
 
     def has(self, section: str) -> bool:

@@ -278,7 +278,9 @@ def _output_design(
     )
 
 
-def design(spacecraft: Spacecraft, options: DesignOptions) -> Design:
+def design(
+    spacecraft: Spacecraft, options: DesignOptions, *, pole_placement: bool = True
+) -> Design:
     """Design the attitude controller by eigenstructure assignment.
 
     Parameters
@@ -287,6 +289,11 @@ def design(spacecraft: Spacecraft, options: DesignOptions) -> Design:
         The model (:func:`flexsat.load`); it is linearised about the nominal attitude.
     options : DesignOptions
         Desired eigenvalues, decoupling rules, method (:func:`flexsat.design.options_from_config`).
+    pole_placement : bool, optional
+        Also place the same eigenvalues by scipy's YT for Table 3's comparison column (default).
+        False skips it (most of the cost on eosat, 4 s of 4.3 s: what a search of many
+        candidates, :func:`flexsat.tune.tune`, does without); ``Design.decoupling`` then has no
+        YT column and the ``pole_placement_*`` fields are None / NaN.
 
     Returns
     -------
@@ -379,7 +386,7 @@ def design(spacecraft: Spacecraft, options: DesignOptions) -> Design:
             spacecraft, options, system, result, measurement, modes, kinds, analysis
         )
     targets = np.concatenate([np.array(eigenvalues), np.array(keep), np.conj(np.array(keep))])
-    yt = yt_pole_placement(a, b, targets)
+    yt = yt_pole_placement(a, b, targets) if pole_placement else None
     integral_gain = result.gain[:, n:] if options.integral else None
     decoupling = _decoupling_table(result, yt, kinds, options)
     open_loop = tuple(

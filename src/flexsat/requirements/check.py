@@ -22,6 +22,7 @@ from flexsat.requirements.options import Requirements
 if TYPE_CHECKING:
     from flexsat.campaign.summary import CampaignSummary
     from flexsat.design.result import Design
+    from flexsat.robust import StabilityMargin
     from flexsat.robustness import LoopMargins, RobustnessStudy
     from flexsat.sim.metrics import StepMetrics
 
@@ -106,12 +107,49 @@ class ManoeuvreResult:
         """
         from flexsat.sim.metrics import step_metrics
 
-        metrics = step_metrics(response)
-        wheels = response.wheels
+        return cls.from_metrics(
+            step_metrics(response),
+            axis,
+            profile,
+            wheels=response.wheels,
+            nonlinear=response.nonlinear,
+            saturation=response.saturation,
+        )
+
+    @classmethod
+    def from_metrics(
+        cls,
+        metrics: StepMetrics,
+        axis: str,
+        profile: str = "step",
+        *,
+        wheels: Any = None,
+        nonlinear: bool = True,
+        saturation: bool = True,
+    ) -> ManoeuvreResult:
+        """A manoeuvre from its metrics (e.g. one sample of :func:`flexsat.sim.simulate_batch`).
+
+        Parameters
+        ----------
+        metrics : StepMetrics
+            Of one manoeuvre (no batch axis).
+        axis : str
+            The commanded axis.
+        profile : str, optional
+            ``"step"`` or ``"slew"``, for the description.
+        wheels : WheelArray, optional
+            The spacecraft's wheels (their limits); None: no limits.
+        nonlinear, saturation : bool, optional
+            How it was flown, for the description.
+
+        Returns
+        -------
+        ManoeuvreResult
+        """
         n = np.size(metrics.peak_torque)
         unlimited = (math.inf,) * n
-        model = "nonlinear" if response.nonlinear else "linear"
-        saturated = " saturated" if response.saturation and wheels is not None else ""
+        model = "nonlinear" if nonlinear else "linear"
+        saturated = " saturated" if saturation and wheels is not None else ""
         return cls(
             axis=axis,
             metrics=metrics,
@@ -367,35 +405,40 @@ def _damping_rows(requirements: Requirements, design: Design | None) -> Iterable
 
 
 def _robustness_rows(
-    requirements: Requirements, robustness: RobustnessStudy | None
+    requirements: Requirements,
+    robustness: RobustnessStudy | None,
+    stability_margin: StabilityMargin | None,
 ) -> Iterable[RequirementResult]:
     wanted = [
         (key, getattr(requirements, key))
         for key in ("max_mu_rs", "min_stability_margin", "max_mu_rp")
         if getattr(requirements, key) is not None
     ]
+    margin = robustness.stability_margin if robustness is not None else stability_margin
+    where = "mu-analysis" if robustness is not None else "robust stability margin"
     for key, target in wanted:
-        if robustness is None:
+        if margin is None or (key == "max_mu_rp" and robustness is None):
             yield _unchecked(key, target, "", "no mu-analysis")
         elif key == "max_mu_rs":
             yield _result(
                 key,
                 target,
-                float(robustness.stability_margin.mu_peak_bound),
+                float(margin.mu_peak_bound),
                 True,
-                "mu-analysis (certified upper bound on the RS peak)",
+                f"{where} (certified upper bound on the RS peak)",
                 "",
             )
         elif key == "min_stability_margin":
             yield _result(
                 key,
                 target,
-                float(robustness.margin_bounds[0]),
+                float(margin.margin_bounds[0]),
                 False,
-                "mu-analysis (certified lower bound on the margin)",
+                f"{where} (certified lower bound on the margin)",
                 "",
             )
         else:
+            assert robustness is not None
             yield _result(
                 key,
                 target,
@@ -432,8 +475,15 @@ def _margin_rows(
                 )
                 continue
             worst = loop.margins.worst()
+            disk, disk_at = worst.disk_margin, worst.disk_margin_at
+            location = requirements.disk_margin_location
+            if key == "min_disk_margin" and location != "any":
+                broken = loop.margins.disk.get(location)
+                multiloop = None if broken is None else broken.multiloop
+                disk = None if multiloop is None else multiloop.alpha
+                disk_at = f"{location} multiloop"
             value, at = {
-                "min_disk_margin": (worst.disk_margin, worst.disk_margin_at),
+                "min_disk_margin": (disk, disk_at),
                 "min_gain_margin_db": (worst.gain_margin_db, worst.gain_margin_at),
                 "min_phase_margin_deg": (worst.phase_margin_deg, worst.phase_margin_at),
             }[key]
@@ -471,6 +521,7 @@ def check_requirements(
     robustness: RobustnessStudy | None = None,
     margins: LoopMargins | Sequence[LoopMargins] | None = None,
     campaign: CampaignSummary | None = None,
+    stability_margin: StabilityMargin | None = None,
 ) -> Verdict:
     """Check every requirement on the results given; list the others as not checked.
 
@@ -490,9 +541,15 @@ def check_requirements(
         (certified lower bound on the margin) and ``max_mu_rp`` (RP peak upper bound).
     margins : LoopMargins or sequence of them, optional
         For the margins (:meth:`flexsat.robust.Margins.worst` of each loop: the smallest
-        multiloop disk margin alpha, gain margin in dB and phase margin in deg).
+        multiloop disk margin alpha at ``disk_margin_location``, gain margin in dB and phase
+        margin in deg).
     campaign : CampaignSummary, optional
         For ``max_failure_probability`` (the upper end of its confidence interval).
+    stability_margin : StabilityMargin, optional
+        Without ``robustness``: the certified robust stability margin alone
+        (:func:`flexsat.robust.robust_stability_margin`, what :func:`flexsat.tune.tune` computes
+        for its finalists), for ``max_mu_rs`` and ``min_stability_margin``; ``max_mu_rp``
+        then stays not checked.
 
     Returns
     -------
@@ -511,7 +568,7 @@ def check_requirements(
         *_axis_rows(requirements, manoeuvres),
         *_panel_and_wheel_rows(requirements, manoeuvres),
         *_damping_rows(requirements, design),
-        *_robustness_rows(requirements, robustness),
+        *_robustness_rows(requirements, robustness, stability_margin),
         *_margin_rows(requirements, margins),
         *_campaign_rows(requirements, campaign),
     )

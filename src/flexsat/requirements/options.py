@@ -12,11 +12,18 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from flexsat.config import reject_unknown, take_float, take_table
+from flexsat.config import reject_unknown, take_choice, take_float, take_table
 from flexsat.errors import ConfigError
 from flexsat.names import AXES
 
-__all__ = ["AXIS_KEYS", "KEYS", "AxisRequirements", "Requirements", "requirements_from_config"]
+__all__ = [
+    "AXIS_KEYS",
+    "DISK_MARGIN_LOCATIONS",
+    "KEYS",
+    "AxisRequirements",
+    "Requirements",
+    "requirements_from_config",
+]
 
 AXIS_KEYS = ("settling_time", "overshoot", "steady_state_error", "coupling")
 """The keys of each axis's table."""
@@ -36,7 +43,13 @@ _BOUNDS: Mapping[str, tuple[float | None, bool]] = {
     "max_failure_probability": (1.0, True),
 }
 
-KEYS = (*AXES, *_BOUNDS)
+DISK_MARGIN_LOCATIONS = ("any", "input", "output")
+"""``disk_margin_location``: where ``min_disk_margin`` is checked. ``"input"``: the loop broken at
+the plant input (the wheel torques), the margin an engineer signs off for a full-state feedback;
+``"output"``: broken at every measured state at once (for u = K x, all 2 nq states together: a
+very conservative multiloop margin); ``"any"`` (default): the smaller of the two."""
+
+KEYS = (*AXES, *_BOUNDS, "disk_margin_location")
 """The keys of ``[requirements]``."""
 
 
@@ -87,7 +100,9 @@ class Requirements:
     max_mu_rp : float or None
         Largest robust-performance mu peak (upper bound, on the frequency grid).
     min_disk_margin : float or None
-        Smallest multiloop disk margin alpha over the loop breaks.
+        Smallest multiloop disk margin alpha at ``disk_margin_location``.
+    disk_margin_location : str
+        Where ``min_disk_margin`` is checked, one of :data:`DISK_MARGIN_LOCATIONS`.
     min_gain_margin_db, min_phase_margin_deg : float or None
         Smallest loop-at-a-time gain margin (dB) and phase margin (deg) at the wheel torques.
     max_failure_probability : float or None
@@ -104,6 +119,7 @@ class Requirements:
     min_stability_margin: float | None = None
     max_mu_rp: float | None = None
     min_disk_margin: float | None = None
+    disk_margin_location: str = "any"
     min_gain_margin_db: float | None = None
     min_phase_margin_deg: float | None = None
     max_failure_probability: float | None = None
@@ -185,4 +201,7 @@ def requirements_from_config(section: Mapping[str, Any], source: str | None = No
             "give max_mu_rs or min_stability_margin, not both (one is 1 / the other)",
             source,
         )
-    return Requirements(axes=axes, **values)
+    location = take_choice(
+        section, "disk_margin_location", DISK_MARGIN_LOCATIONS, path, default="any", source=source
+    )
+    return Requirements(axes=axes, disk_margin_location=location, **values)

@@ -64,6 +64,7 @@ OTHER_SECTIONS = (
     "implementation",
     "sensors",
     "requirements",
+    "tune",
 )
 """Top-level sections owned by other modules, returned unvalidated in :attr:`Config.sections`."""
 
