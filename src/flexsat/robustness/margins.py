@@ -33,7 +33,7 @@ with integral action is refused (the sampled law has no error integrators).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -247,6 +247,7 @@ def loop_margins(
     name: str = "",
     note: str | None = None,
     implementation: ImplementationOptions | None = None,
+    locations: Sequence[str] = ("input", "output"),
 ) -> LoopMargins:
     """Loop-at-a-time classical margins at the wheel torques and disk margins at the input and
     the output of the spacecraft closed by u = K x (or, with ``implementation``, of the
@@ -268,6 +269,10 @@ def loop_margins(
         (:func:`digital_plant`), broken in z; frequencies up to pi / sample_time. The delay
         margin is then phase margin / crossover frequency (s, and in samples), a continuous
         added delay; ``delay_margin_whole_samples`` counts whole samples.
+    locations : sequence of {"input", "output"}, optional
+        Where the disk margins are computed (default both); ``("input",)`` skips the multiloop
+        margin broken at every state, most of the cost (e.g. :func:`flexsat.tune.tune`'s
+        finalists when only the input's margin is required).
 
     Returns
     -------
@@ -323,7 +328,7 @@ def loop_margins(
     plant = build(params).linearize()
     if implementation is not None:
         plant = digital_plant(plant, implementation)
-    found = margins(plant, gain, feedback="positive", locations=("input", "output"))
+    found = margins(plant, gain, feedback="positive", locations=("input", *locations))
     kept = {loc: c for loc, c in found.classical.items() if loc == "input"}
     return LoopMargins(
         name=name,

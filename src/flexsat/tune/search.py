@@ -263,12 +263,13 @@ class _Search:
 
     def design_stage(self, work: _Work) -> bool:
         from flexsat.design import design
+        from flexsat.ea import EigenstructureError
 
         try:
             work.design = design(
                 self.study.spacecraft, work.choice.options(self.base), pole_placement=False
             )
-        except InputError as exc:
+        except (InputError, EigenstructureError) as exc:
             work.error = f"design: {exc}"
             work.seconds = self.elapsed()
             return False
@@ -379,21 +380,25 @@ class _Search:
             for k in ("min_disk_margin", "min_gain_margin_db", "min_phase_margin_deg")
         )
         if margins_wanted and work.design.integral_gain is None:
-            sc = study.spacecraft
-            loops = [loop_margins(study.config.params, work.design.gain, study.robustness)]
-            if study.implementation is not None:
+            location = wanted.disk_margin_location
+            where = ("input", "output") if location == "any" else (location,)
+            loops = []
+            kinds = [None] if study.implementation is None else [None, study.implementation]
+            for implementation in kinds:
+                # the continuous loop first: the sampled one (dearer) only if it passes
                 loops.append(
                     loop_margins(
                         study.config.params,
                         work.design.gain,
                         study.robustness,
-                        name=sc.name,
-                        implementation=study.implementation,
+                        name=study.spacecraft.name,
+                        implementation=implementation,
+                        locations=where,
                     )
                 )
-            results["margins"] = loops
-            if not self.check(work, **results):
-                return False
+                results["margins"] = list(loops)
+                if not self.check(work, **results):
+                    return False
         robust_wanted = any(
             getattr(wanted, k) is not None
             for k in ("max_mu_rs", "min_stability_margin", "max_mu_rp")
