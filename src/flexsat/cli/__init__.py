@@ -25,7 +25,16 @@ from flexsat.errors import InputError
 __all__ = ["COMMANDS", "build_parser", "main"]
 
 # Sub-command modules, in the order of the pipeline.
-COMMANDS: tuple[str, ...] = ("modal", "design", "simulate", "robust", "margins", "campaign", "run")
+COMMANDS: tuple[str, ...] = (
+    "modal",
+    "design",
+    "simulate",
+    "robust",
+    "margins",
+    "campaign",
+    "run",
+    "tune",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

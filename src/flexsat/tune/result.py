@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -22,7 +23,7 @@ if TYPE_CHECKING:
     from flexsat.design.result import Design
     from flexsat.study import Study
 
-__all__ = ["STAGES", "Candidate", "Choice", "TuneResult", "design_toml"]
+__all__ = ["STAGES", "Candidate", "Choice", "TuneResult", "design_toml", "tuned_config"]
 
 STAGES = ("design", "manoeuvre", "finalist")
 """The checks a candidate reached, in order of cost (:mod:`flexsat.tune.search`)."""
@@ -425,3 +426,32 @@ def finite(values: Sequence[float]) -> np.ndarray:
     """``values`` as an array with the non-finite ones as NaN (not drawn)."""
     out = np.asarray(values, dtype=float)
     return np.where(np.isfinite(out), out, np.nan)
+
+
+_HEADER = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]?\s*(#.*)?$")
+
+
+def tuned_config(text: str, design: str) -> str:
+    """A config's text with its ``[design]`` tables (``[design]``, ``[design.*]``) replaced.
+
+    Parameters
+    ----------
+    text : str
+        The config file's TOML.
+    design : str
+        The new ``[design]`` section (:func:`design_toml`), appended at the end.
+
+    Returns
+    -------
+    str
+        Every other line of ``text`` as it was (comments included), then ``design``.
+    """
+    kept, inside = [], False
+    for line in text.splitlines():
+        header = _HEADER.match(line)
+        if header:
+            name = header.group(1).replace('"', "").replace("'", "").strip()
+            inside = name == "design" or name.startswith("design.")
+        if not inside:
+            kept.append(line)
+    return "\n".join(kept).rstrip() + "\n\n" + design

@@ -501,9 +501,18 @@ def tune(
                 bar.advance(now - shown)
                 shown = now
 
+        cost = 0.0  # the dearest finalist's checks so far, s: none is started that cannot end
+
+        def affordable() -> bool:
+            return search.elapsed() + cost < budget
+
         def finalise(work: _Work) -> None:
+            nonlocal cost
             checked.add(work.index)
-            if search.finalist_stage(work):
+            begun = search.elapsed()
+            ok = search.finalist_stage(work)
+            cost = max(cost, search.elapsed() - begun)
+            if ok:
                 feasible.append(work)
                 if search.first_feasible is None:
                     search.first_feasible = work.seconds
@@ -520,11 +529,11 @@ def tune(
             search.done += batch
             passed += [w for w in flying if w.error is None and w.verdict.passed is not False]
             tick()
-            if not feasible and passed:
+            if not feasible and passed and affordable():
                 # the first feasible design as early as possible: the best cheap passer now
                 finalise(_ranked([w for w in passed if w.index not in checked], options.objective)[0])
         for work in _ranked(passed, options.objective):
-            if len(checked) >= options.finalists or search.elapsed() >= budget:
+            if len(checked) >= options.finalists or not affordable():
                 break
             if work.index not in checked:
                 finalise(work)
