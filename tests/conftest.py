@@ -35,3 +35,20 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 def fuzz_long(request: pytest.FixtureRequest) -> bool:
     """True under ``--fuzz-long``: fuzzers run their full number of cases."""
     return bool(request.config.getoption("--fuzz-long"))
+
+
+EOSAT_STEP = ('step = 0.002                       # rad', 'profile = "step"')
+"""examples/eosat.toml's [simulation] lines: its 2 mrad step (the step requirements')."""
+
+
+@pytest.fixture(scope="session")
+def eosat_slew(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """examples/eosat.toml flying the 0.1 rad roll slew sized to half the wheels' limits (its
+    [simulation] flies the 2 mrad step of its requirements), for the tests of slews."""
+    text = (EXAMPLES / "eosat.toml").read_text()
+    for line in EOSAT_STEP:
+        assert line in text
+    text = text.replace(EOSAT_STEP[0], "step = 0.1").replace(EOSAT_STEP[1], 'profile = "slew"')
+    path = tmp_path_factory.mktemp("eosat-slew") / "eosat.toml"
+    path.write_text(text)
+    return path

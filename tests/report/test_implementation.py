@@ -31,8 +31,8 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 @pytest.fixture(scope="module")
-def eosat():
-    loaded = studies.load(EXAMPLES / "eosat.toml")
+def eosat(eosat_slew):
+    loaded = studies.load(eosat_slew)
     sc = loaded.spacecraft
     found = {"design": design(sc, loaded.design)}
     _implementation(loaded, found)

@@ -35,20 +35,21 @@ def simulated() -> subprocess.CompletedProcess:
     return _flexsat("simulate", str(EOSAT), "--json")
 
 
-def test_simulate_json_has_the_verdict_of_the_configured_slew(simulated):
+def test_simulate_json_has_the_verdict_of_the_configured_step(simulated):
     assert simulated.returncode == 0, simulated.stderr
     document = json.loads(simulated.stdout)
     assert document["verdict"]["pass"] is False
     rows = _rows(document)
     settling = rows["roll.settling_time"]
-    # the nonlinear saturated 0.1 rad roll slew settles at 37.4 s, not the 12 s asked
-    assert settling["achieved"] == pytest.approx(37.4, abs=0.1)
+    # the nonlinear saturated 2 mrad roll step settles at 62.3 s with 9.6 % overshoot, not the
+    # 12 s and 5 % asked: the roll mode is mixed with panel motion (issue 15)
+    assert settling["achieved"] == pytest.approx(62.3, abs=0.1)
     assert settling["margin"] == pytest.approx(12.0 - settling["achieved"])
     assert settling["pass"] is False
-    assert settling["checked_on"] == "nonlinear saturated roll slew"
+    assert settling["checked_on"] == "nonlinear saturated roll step"
     assert settling["achieved"] == document["metrics"]["settling_time"]["roll"]
-    assert rows["roll.overshoot"]["pass"] is True
-    assert rows["roll.overshoot"]["achieved"] < 1e-3
+    assert rows["roll.overshoot"]["pass"] is False
+    assert rows["roll.overshoot"]["achieved"] == pytest.approx(0.0961, abs=1e-3)
     assert rows["roll.steady_state_error"]["achieved"] < 1e-6
     assert rows["roll.steady_state_error"]["pass"] is True
     for name in ("pitch.settling_time", "yaw.overshoot", "max_mu_rs", "min_disk_margin"):
@@ -63,8 +64,8 @@ def test_simulate_strict_exits_3_naming_the_failed_requirement():
     assert "roll.settling_time" in done.stdout
     strict = [line for line in done.stderr.splitlines() if "--strict" in line]
     assert len(strict) == 1
-    assert strict[0].startswith("flexsat simulate: --strict: 1 requirement not met: ")
-    assert "roll.settling_time 37.4 s (target 12 s)" in strict[0]
+    assert strict[0].startswith("flexsat simulate: --strict: 2 requirements not met: ")
+    assert "roll.settling_time 62.3 s (target 12 s)" in strict[0]
 
 
 def test_simulate_strict_exits_0_when_every_checked_requirement_passes(tmp_path):
@@ -72,7 +73,7 @@ def test_simulate_strict_exits_0_when_every_checked_requirement_passes(tmp_path)
     text = EOSAT.read_text()
     roll = "roll = { settling_time = 12.0, overshoot = 0.05, steady_state_error = 1e-4 }"
     assert roll in text
-    text = text.replace(roll, "roll = { settling_time = 60.0, overshoot = 0.05, coupling = 1e-3 }")
+    text = text.replace(roll, "roll = { settling_time = 70.0, overshoot = 0.1, coupling = 1e-3 }")
     text = text.replace("min_disk_margin = 0.5", "min_disk_margin = 0.5\nwheel_margin = 0.9")
     loose.write_text(text)
     done = _flexsat("simulate", str(loose), "--strict", "--json")
@@ -81,9 +82,10 @@ def test_simulate_strict_exits_0_when_every_checked_requirement_passes(tmp_path)
     assert document["verdict"]["pass"] is True
     rows = _rows(document)
     assert rows["roll.settling_time"]["pass"] is True
-    assert rows["roll.coupling"]["achieved"] == pytest.approx(2.9e-5, rel=0.05)
-    # the slew is sized to half the wheels' torque: rw1 peaks near 0.099 of 0.2 N m
-    assert rows["wheel_margin.torque"]["achieved"] == pytest.approx(0.495, abs=0.01)
+    # the largest other axis: yaw, 4.35e-4 rad per rad of roll
+    assert rows["roll.coupling"]["achieved"] == pytest.approx(4.35e-4, rel=0.05)
+    # the 2 mrad step stays inside the wheels: rw1 peaks near 0.116 of 0.2 N m
+    assert rows["wheel_margin.torque"]["achieved"] == pytest.approx(0.581, abs=0.01)
     assert rows["wheel_margin.torque"]["pass"] is True
     assert "--strict" not in done.stderr
 
@@ -125,23 +127,40 @@ def test_design_checks_only_the_panel_damping(tmp_path):
     assert rows["roll.settling_time"]["checked_on"] == "not checked by this command (no manoeuvre)"
 
 
-def test_margins_fail_the_disk_margin_on_both_loops():
+def test_margins_check_the_disk_margin_where_asked(tmp_path):
+    # eosat signs off the disk margin at the plant input: met on both loops
     done = _flexsat("margins", str(EOSAT), "--json", "--strict")
+    assert done.returncode == 0, done.stderr
+    disk = [r for r in _rows_all(json.loads(done.stdout)) if r["name"] == "min_disk_margin"]
+    assert [r["checked_on"] for r in disk] == [
+        "margins (continuous loop), input multiloop",
+        "margins (sampled loop, T = 0.1 s), input multiloop",
+    ]
+    assert [r["achieved"] for r in disk] == pytest.approx([1.1357, 1.0976], rel=1e-3)
+    assert all(r["pass"] is True for r in disk)
+    # anywhere (the default): the smallest multiloop disk margin is at the states, 0.0173
+    # continuous, 0.0165 sampled
+    anywhere = tmp_path / "any.toml"
+    anywhere.write_text(EOSAT.read_text().replace('disk_margin_location = "input"', ""))
+    done = _flexsat("margins", str(anywhere), "--json", "--strict")
     assert done.returncode == 3, done.stderr
-    document = json.loads(done.stdout)
-    disk = [r for r in document["verdict"]["requirements"] if r["name"] == "min_disk_margin"]
+    disk = [r for r in _rows_all(json.loads(done.stdout)) if r["name"] == "min_disk_margin"]
     assert [r["checked_on"].split(",")[0] for r in disk] == [
         "margins (continuous loop)",
         "margins (sampled loop",
     ]
-    # the smallest multiloop disk margin is at the states: 0.0173 continuous, 0.0165 sampled
     assert [r["achieved"] for r in disk] == pytest.approx([0.01731, 0.01653], rel=1e-2)
     assert all(r["pass"] is False for r in disk)
 
 
+def _rows_all(document: dict) -> list[dict]:
+    return document["verdict"]["requirements"]
+
+
 def test_run_checks_its_own_results():
     # flexsat run's results (2 min on paper.toml) as the parts cli/run.py reads: eosat's roll
-    # manoeuvre as the study flies it, its design, no mu-analysis, a loop without margins
+    # manoeuvre as the study flies it (its 2 mrad step), its design, no mu-analysis, a loop
+    # without margins
     from types import SimpleNamespace
 
     from flexsat.cli.run import _verdict
@@ -171,8 +190,8 @@ def test_run_checks_its_own_results():
         robustness=NotComputed("skipped", "the config has no [robustness] section"),
     )
     rows = {r.name: r for r in _verdict(results).requirements}
-    assert rows["roll.settling_time"].achieved == pytest.approx(37.4, abs=0.1)
-    assert rows["roll.settling_time"].checked_on == "nonlinear saturated roll slew"
+    assert rows["roll.settling_time"].achieved == pytest.approx(62.3, abs=0.1)
+    assert rows["roll.settling_time"].checked_on == "nonlinear saturated roll step"
     assert rows["pitch.settling_time"].passed is None
     assert rows["max_mu_rs"].checked_on == "not checked by this command (no mu-analysis)"
     assert rows["min_disk_margin"].passed is False

@@ -420,12 +420,12 @@ def test_a_design_with_integral_action_is_refused(eosat):
             call()
 
 
-def test_a_digital_slew_converges_to_the_continuous_one(eosat):
+def test_a_digital_slew_converges_to_the_continuous_one(eosat, eosat_slew):
     # The flight software reads the slew's x_ref and u_ff at each sample; on the linear model
     # the sampled run approaches the continuous tracking law's as T -> 0, at first order in T
     # (the command and the schedule held over a sample).
     sc, result = eosat
-    options = study.load(EOSAT).simulation
+    options = study.load(eosat_slew).simulation
     slew = options.manoeuvre(sc)
     assert slew.duration == pytest.approx(45.09, abs=0.01)
     kwargs = {"t_final": 80.0, "reference": slew, "nonlinear": False, "saturation": False}
