@@ -37,7 +37,7 @@ def fuzz_long(request: pytest.FixtureRequest) -> bool:
     return bool(request.config.getoption("--fuzz-long"))
 
 
-EOSAT_STEP = ('step = 0.002                       # rad', 'profile = "step"')
+EOSAT_STEP = ("step = 0.002                       # rad", 'profile = "step"')
 """examples/eosat.toml's [simulation] lines: its 2 mrad step (the step requirements')."""
 
 

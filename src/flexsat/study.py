@@ -24,10 +24,10 @@ if TYPE_CHECKING:
     from flexsat.design.observer import SensorOptions
     from flexsat.design.options import DesignOptions
     from flexsat.requirements import Requirements
-    from flexsat.tune.options import TuneOptions
     from flexsat.robustness.options import RobustnessOptions
     from flexsat.sim.options import SimulationOptions
     from flexsat.spacecraft import Config, Spacecraft, SpacecraftParams
+    from flexsat.tune.options import TuneOptions
 
 __all__ = [
     "DESIGN_BANDWIDTH_FACTOR",

@@ -126,8 +126,9 @@ def test_the_same_seed_draws_the_same_candidates(minisat, tuned):
     again = tune(minisat, budget=600.0, seed=0, max_candidates=3, progress_mode="silent")
     first = tuned.history().slice(0, 3).to_pydict()
     other = again.history().to_pydict()
-    for column in ("roll_re", "pitch_im", "yaw_natural_frequency", "method", "keep_bending",
-                   "bending_damping", "roll_decoupling", "gain_norm", "roll.settling_time"):  # fmt: skip
+    columns = ("roll_re", "pitch_im", "yaw_natural_frequency", "method", "keep_bending")
+    columns += ("bending_damping", "roll_decoupling", "gain_norm", "roll.settling_time")
+    for column in columns:
         assert other[column] == first[column], column
     different = tune(minisat, budget=600.0, seed=1, max_candidates=2, progress_mode="silent")
     assert different.candidates[1].choice != tuned.candidates[1].choice
@@ -199,8 +200,9 @@ def test_the_command_writes_its_files(tmp_path):
     assert all(Path(f).is_file() for f in document["files"])
     history = pq.read_table(out / "history.parquet")
     assert history.num_rows == 1
-    for column in ("candidate", "stage", "feasible", "objective", "tightest_margin", "method",
-                   "roll_damping", "keep_bending", "roll.settling_time", "max_mu_rs:pass"):  # fmt: skip
+    columns = ("candidate", "stage", "feasible", "objective", "tightest_margin", "method")
+    columns += ("roll_damping", "keep_bending", "roll.settling_time", "max_mu_rs:pass")
+    for column in columns:
         assert column in history.column_names
     assert history.column("roll.settling_time").to_pylist() == [pytest.approx(103.45)]
     # the config copy runs as it is: its [design] is design.toml's, the rest the config's
@@ -221,6 +223,5 @@ def test_design_toml_gives_the_options_back():
     replaced = tuned_config((EXAMPLES / "paper.toml").read_text(), text)
     document = tomllib.loads(replaced)
     assert options_from_config(document["design"]) == paper.design
-    assert document["robustness"] == tomllib.loads((EXAMPLES / "paper.toml").read_text())[
-        "robustness"
-    ]
+    original = tomllib.loads((EXAMPLES / "paper.toml").read_text())
+    assert document["robustness"] == original["robustness"]

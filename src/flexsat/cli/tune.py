@@ -1,4 +1,4 @@
-"""``flexsat tune CONFIG [--out DIR] [--budget SECONDS] [--seed N] [--json]``: design to requirements."""
+"""``flexsat tune CONFIG [--out DIR] [--budget SECONDS] [--seed N] [--json]``: to requirements."""
 
 from __future__ import annotations
 
@@ -144,9 +144,7 @@ def run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path(f"{args.config.stem}-tune")
     check_output_dir(out, force=args.force)
     with staged_directory(out, force=args.force) as staging:
-        result = tune(
-            study, budget=args.budget, seed=args.seed, max_candidates=args.max_candidates
-        )
+        result = tune(study, budget=args.budget, seed=args.seed, max_candidates=args.max_candidates)
         _say(result)
         written = _write(result, study, staging, report=not args.no_report)
     files = [str(out / name) for name in written]

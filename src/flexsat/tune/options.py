@@ -9,6 +9,7 @@ Every key is optional::
     max_speed = 3.0                  # fastest natural frequency tried / slowest allowed
     eigenvalue_tolerance = 0.02      # relative move of an eigenvalue no requirement bounds
     methods = ["robust", "projection", "parametric", "min_gain"]   # EA methods tried
+    decoupling = "search"            # "search" the decoupling sets, or "keep" [design]'s
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from flexsat.config import reject_unknown, take_choice, take_float, take_int
 from flexsat.ea import METHODS
 from flexsat.errors import ConfigError
 
-__all__ = ["KEYS", "OBJECTIVES", "TuneOptions", "tune_options_from_config"]
+__all__ = ["DECOUPLING", "KEYS", "OBJECTIVES", "TuneOptions", "tune_options_from_config"]
 
 OBJECTIVES: Mapping[str, str] = {
     "gain_norm": "min",
@@ -32,7 +33,19 @@ OBJECTIVES: Mapping[str, str] = {
 the certified lower bound on the robust stability margin (computed for the finalists only);
 ``wheel_torque``: the largest peak wheel torque of the checked manoeuvres over its limit."""
 
-KEYS = ("objective", "seed", "finalists", "max_speed", "eigenvalue_tolerance", "methods")
+DECOUPLING = ("search", "keep")
+"""``decoupling``: search each axis's decoupling set, or keep the ``[design]``'s (e.g. to
+compare the decoupling with the one-pass design's, rule for rule)."""
+
+KEYS = (
+    "objective",
+    "seed",
+    "finalists",
+    "max_speed",
+    "eigenvalue_tolerance",
+    "methods",
+    "decoupling",
+)
 """The keys of ``[tune]``."""
 
 
@@ -58,6 +71,8 @@ class TuneOptions:
     methods : tuple of str
         The :func:`flexsat.ea.assign` methods tried (their free parameters are each method's:
         the fit, the condition number's or the gain norm's minimum).
+    decoupling : str
+        ``"search"``: each axis's decoupling set is searched; ``"keep"``: the ``[design]``'s.
     """
 
     objective: str = "gain_norm"
@@ -66,11 +81,10 @@ class TuneOptions:
     max_speed: float = 3.0
     eigenvalue_tolerance: float = 0.02
     methods: tuple[str, ...] = METHODS
+    decoupling: str = "search"
 
 
-def tune_options_from_config(
-    section: Mapping[str, Any], source: str | None = None
-) -> TuneOptions:
+def tune_options_from_config(section: Mapping[str, Any], source: str | None = None) -> TuneOptions:
     """Validate a ``[tune]`` section.
 
     Parameters
@@ -127,4 +141,7 @@ def tune_options_from_config(
             source=source,
         ),
         methods=tuple(dict.fromkeys(methods)),
+        decoupling=take_choice(
+            section, "decoupling", DECOUPLING, path, default="search", source=source
+        ),
     )

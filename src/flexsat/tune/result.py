@@ -1,4 +1,4 @@
-"""What ``flexsat tune`` found: every candidate, the winner, its ``[design]`` and the Pareto figure."""
+"""What ``flexsat tune`` found: every candidate, the winner, its ``[design]``, the Pareto figure."""
 
 from __future__ import annotations
 
@@ -347,9 +347,10 @@ class TuneResult:
             found: dict[str, RequirementResult] = {}
             for r in c.verdict.requirements if c.verdict is not None else ():
                 # several rows of one name (one per loop): the worst one
-                if r.name not in found or (r.margin is not None and (
-                    found[r.name].margin is None or r.margin < found[r.name].margin
-                )):
+                if r.name not in found or (
+                    r.margin is not None
+                    and (found[r.name].margin is None or r.margin < found[r.name].margin)
+                ):
                     found[r.name] = r
             for name in names:
                 r = found.get(name)

@@ -102,11 +102,15 @@ def robust_stability(study: Study, gain: np.ndarray) -> Any:
     return robust_stability_margin(system, blocks, scalings=options.scalings)
 
 
-def _decoupling_sets(base: DesignOptions) -> dict[str, list[tuple[str, ...]]]:
-    """Per axis the decoupling sets tried: the configured one first, then variants of it."""
+def _decoupling_sets(base: DesignOptions, search: bool) -> dict[str, list[tuple[str, ...]]]:
+    """Per axis the decoupling sets tried: the configured one first, then (``search``)
+    variants of it."""
     sets = {}
     for axis in AXES:
         own = tuple(base.decoupling.get(axis, ()))
+        if not search:
+            sets[axis] = [own]
+            continue
         panels = tuple(k for k in ("bending", "torsion") if k != axis)
         attitude = tuple(k for k in own if k in AXES)
         variants = [
@@ -229,7 +233,7 @@ class _Search:
         self.options = options
         self.base = study.design
         self.rng = np.random.default_rng(seed)
-        self.sets = _decoupling_sets(self.base)
+        self.sets = _decoupling_sets(self.base, options.decoupling == "search")
         self.budget = budget
         self.start = time.perf_counter()
         self.done: list[_Work] = []
@@ -522,7 +526,7 @@ def tune(
             max_candidates is None or index < max_candidates
         ):
             size = BATCH if max_candidates is None else min(BATCH, max_candidates - index)
-            batch = [_Work(index + i, search.draw(index + i), search.elapsed()) for i in range(size)]
+            batch = [_Work(i, search.draw(i), search.elapsed()) for i in range(index, index + size)]
             index += size
             flying = [w for w in batch if search.design_stage(w)]
             search.manoeuvre_stage(flying)
@@ -531,7 +535,8 @@ def tune(
             tick()
             if not feasible and passed and affordable():
                 # the first feasible design as early as possible: the best cheap passer now
-                finalise(_ranked([w for w in passed if w.index not in checked], options.objective)[0])
+                waiting = [w for w in passed if w.index not in checked]
+                finalise(_ranked(waiting, options.objective)[0])
         for work in _ranked(passed, options.objective):
             if len(checked) >= options.finalists or not affordable():
                 break
@@ -551,4 +556,3 @@ def tune(
         finalists_checked=len(checked),
         designs={w.index: w.design for w in search.done if w.design is not None},
     )
-
