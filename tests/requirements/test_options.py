@@ -47,7 +47,7 @@ def test_eosat_has_the_requirements_of_its_design():
     assert [r.axes[a].settling_time for a in ("roll", "pitch", "yaw")] == [12.0, 15.0, 15.0]
     assert {r.axes[a].overshoot for a in r.axes} == {0.05}
     assert {r.axes[a].steady_state_error for a in r.axes} == {1e-4}
-    assert (r.max_mu_rs, r.min_disk_margin) == (1.0, 0.5)
+    assert (r.max_mu_rs, r.min_disk_margin, r.disk_margin_location) == (1.0, 0.5, "input")
 
 
 @pytest.mark.parametrize(
@@ -69,6 +69,7 @@ def test_eosat_has_the_requirements_of_its_design():
         ({"min_disk_margin": [0.5]}, "requirements.min_disk_margin", "a number"),
         ({"min_phase_margin_deg": 200.0}, "requirements.min_phase_margin_deg", "at most 180"),
         ({"max_failure_probability": 2.0}, "requirements.max_failure_probability", "at most 1"),
+        ({"disk_margin_location": "plant"}, "requirements.disk_margin_location", "input"),
         (
             {"max_mu_rs": 1.0, "min_stability_margin": 1.0},
             "requirements.min_stability_margin",

@@ -114,6 +114,10 @@ def test_the_winner_passes_when_checked_again_independently(minisat, tuned):
     )
     assert verdict.passed is True, verdict.table()
     assert robust.robust_stability.peak_upper < 1.0
+    # the search's certified margin alone (its own grid) agrees with the full study's
+    rs = next(r for r in tuned.verdict.requirements if r.name == "max_mu_rs")
+    assert rs.checked_on.startswith("robust stability margin (certified")
+    assert rs.achieved == pytest.approx(robust.stability_margin.mu_peak_bound, rel=1e-2)
     # the search's batch simulation gives the single runs' settling times
     mine = {r.name: r.achieved for r in tuned.verdict.requirements}
     again = {r.name: r.achieved for r in verdict.requirements}

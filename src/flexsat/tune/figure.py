@@ -7,7 +7,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from flexsat.plotting import axes_grid
-from flexsat.tune.result import finite, objective_label
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -16,6 +15,19 @@ if TYPE_CHECKING:
     from flexsat.tune.result import TuneResult
 
 __all__ = ["pareto_plot"]
+
+_LABELS = {
+    "gain_norm": "gain norm ||K||_F (N m per state unit)",
+    "stability_margin": "robust stability margin (certified lower bound)",
+    "wheel_torque": "peak wheel torque / limit",
+}
+"""Axis label of each objective, with its unit."""
+
+
+def _finite(values: list[float]) -> np.ndarray:
+    """``values`` as an array with the non-finite ones as NaN (not drawn)."""
+    out = np.asarray(values, dtype=float)
+    return np.where(np.isfinite(out), out, np.nan)
 
 
 def pareto_plot(result: TuneResult, ax: Axes | None = None) -> Figure:
@@ -43,8 +55,8 @@ def pareto_plot(result: TuneResult, ax: Axes | None = None) -> Figure:
     objective = result.objective
     # the objective of each candidate, or its gain norm where it was not computed
     shown = [c.objective if np.isfinite(c.objective) else c.gain_norm for c in result.candidates]
-    margin = finite([max(c.tightest, -1.0) for c in result.candidates])
-    value = finite(shown)
+    margin = _finite([max(c.tightest, -1.0) for c in result.candidates])
+    value = _finite(shown)
     feasible = np.array([c.feasible for c in result.candidates])
     axis.scatter(margin[~feasible], value[~feasible], s=18, marker="o", facecolors="none",
                  edgecolors="tab:gray", label="candidates")  # fmt: skip
@@ -66,7 +78,7 @@ def pareto_plot(result: TuneResult, ax: Axes | None = None) -> Figure:
                  label="winner" if b.feasible else "best compromise", zorder=5)  # fmt: skip
     axis.axvline(0.0, color="k", ls="--", lw=0.8)
     axis.set_xlabel("tightest requirement margin (margin / |target|; >= 0 meets it)")
-    label = objective_label(objective)
+    label = _LABELS[objective]
     if objective == "stability_margin":
         label += " (gain norm where not computed)"
     axis.set_ylabel(label)

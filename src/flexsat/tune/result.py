@@ -9,8 +9,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from flexsat.names import AXES
 from flexsat.requirements import RequirementResult, Verdict
 
@@ -412,21 +410,6 @@ class TuneResult:
         from flexsat.tune.figure import pareto_plot
 
         return pareto_plot(self, ax)
-
-
-def objective_label(objective: str) -> str:
-    """Axis label of an objective, with its unit."""
-    return {
-        "gain_norm": "gain norm ||K||_F (N m per state unit)",
-        "stability_margin": "robust stability margin (certified lower bound)",
-        "wheel_torque": "peak wheel torque / limit",
-    }[objective]
-
-
-def finite(values: Sequence[float]) -> np.ndarray:
-    """``values`` as an array with the non-finite ones as NaN (not drawn)."""
-    out = np.asarray(values, dtype=float)
-    return np.where(np.isfinite(out), out, np.nan)
 
 
 _HEADER = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]?\s*(#.*)?$")

@@ -325,15 +325,17 @@ class _Search:
         for i, (_, axis) in enumerate(runs):
             references[i, AXES.index(axis)] = options.step
         integral = [w.design.integral_gain for w, _ in runs]
-        result = sim.simulate_batch(
-            stack_arrays([sc.arrays] * len(runs)),
-            np.stack([w.design.gain for w, _ in runs]),
-            references,
-            nominal=sc,
-            nonlinear=options.nonlinear,
-            integral=None if integral[0] is None else np.stack(integral),
-            **options.integration,
-        )
+        # a candidate whose run blows up overflows on its way out: flagged by its status
+        with np.errstate(over="ignore", invalid="ignore"):
+            result = sim.simulate_batch(
+                stack_arrays([sc.arrays] * len(runs)),
+                np.stack([w.design.gain for w, _ in runs]),
+                references,
+                nominal=sc,
+                nonlinear=options.nonlinear,
+                integral=None if integral[0] is None else np.stack(integral),
+                **options.integration,
+            )
         for i, (work, axis) in enumerate(runs):
             if result.status[i] != 0:
                 work.error = f"{axis} manoeuvre: {result.messages[i]}"
