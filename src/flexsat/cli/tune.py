@@ -82,8 +82,9 @@ def _check_arguments(args: argparse.Namespace) -> None:
         raise InputError(f"--max-candidates {args.max_candidates}: must be at least 1")
 
 
-def _write(result: Any, study: Any, folder: Path, report: bool) -> list[str]:
-    """The files of DIR (inside the staging folder); their names relative to DIR."""
+def _write(result: Any, study: Any, folder: Path, report: bool) -> tuple[list[str], Any]:
+    """The files of DIR (inside the staging folder), their names relative to DIR; and the
+    verdict of the winner's report (``flexsat run``'s, None without the report)."""
     import pyarrow.parquet as pq
 
     from flexsat.files import save_figure
@@ -107,17 +108,20 @@ def _write(result: Any, study: Any, folder: Path, report: bool) -> list[str]:
     pq.write_table(result.history(), folder / "history.parquet")
     save_figure(result.plot(), folder / "pareto.png")
     written = ["design.toml", "config.toml", "history.parquet", "pareto.png"]
-    if report:
-        from flexsat.report.build import build_report
-        from flexsat.report.output import write_report
-        from flexsat.report.study import run_study
+    if not report:
+        return written, None
+    from flexsat.report.build import build_report
+    from flexsat.report.output import write_report
+    from flexsat.report.study import run_study
 
-        info("flexsat tune: the winner's report (flexsat run of DIR/config.toml)")
-        results = run_study(tuned)
-        (folder / "report").mkdir()
-        write_report(build_report(results), results.as_dict(), folder / "report")
-        written.append("report/report.html")
-    return written
+    info("flexsat tune: the winner's report (flexsat run of DIR/config.toml)")
+    results = run_study(tuned)
+    (folder / "report").mkdir()
+    write_report(build_report(results), results.as_dict(), folder / "report")
+    written.append("report/report.html")
+    from flexsat.cli.run import _verdict
+
+    return written, _verdict(results)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -146,10 +150,15 @@ def run(args: argparse.Namespace) -> int:
     with staged_directory(out, force=args.force) as staging:
         result = tune(study, budget=args.budget, seed=args.seed, max_candidates=args.max_candidates)
         _say(result)
-        written = _write(result, study, staging, report=not args.no_report)
+        written, checked = _write(result, study, staging, report=not args.no_report)
     files = [str(out / name) for name in written]
+    if checked is not None:
+        # the report's own verdict: every requirement on flexsat run's results, mu included
+        info(f"flexsat tune: the winner's report: {_passes(checked)}")
     if args.json:
-        print_json({**result.as_dict(), "files": files})
+        document = {**result.as_dict(), "files": files}
+        document["report_verdict"] = None if checked is None else checked.as_dict()
+        print_json(document)
     else:
         if result.verdict is not None:
             print(result.verdict.table())
@@ -158,6 +167,12 @@ def run(args: argparse.Namespace) -> int:
         info(f"flexsat tune: --strict: no design meets every requirement ({_blocking(result)})")
         return STRICT_EXIT
     return 0
+
+
+def _passes(verdict: Any) -> str:
+    if verdict.passed:
+        return "every requirement met"
+    return verdict.summary() if verdict.passed is False else "nothing checkable"
 
 
 def _blocking(result: Any) -> str:
