@@ -8,8 +8,9 @@ beside the one-pass design of its ``[design]`` (the requirements it fails):
   ``[requirements]`` (on the configured 0.1 rad step), mu RS < 1 and a disk margin >= 0.5 at
   the wheels;
 - ``paper``: examples/paper.toml, its Table 4 eigenvalues kept within 2 % (``[tune]
-  eigenvalue_tolerance = 0.02``) and its Table 3 decoupling rules kept (``decoupling =
-  "keep"``), with mu RS < 1, a disk margin >= 0.5 at the wheels and the panel damping kept;
+  eigenvalue_tolerance = 0.02``) and its Table 3 decoupling rules kept, none of the tuned
+  design's couplings above the one-pass design's largest (``decoupling = "keep"``), with mu
+  RS < 1, a disk margin >= 0.5 at the wheels and the panel damping kept;
   the case also reports the tuned eigenvalues' largest relative distance from Table 4 and the
   largest EA Table 3 coupling, tuned beside one-pass.
 

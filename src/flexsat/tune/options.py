@@ -72,7 +72,9 @@ class TuneOptions:
         The :func:`flexsat.ea.assign` methods tried (their free parameters are each method's:
         the fit, the condition number's or the gain norm's minimum).
     decoupling : str
-        ``"search"``: each axis's decoupling set is searched; ``"keep"``: the ``[design]``'s.
+        ``"search"``: each axis's decoupling set is searched; ``"keep"``: the ``[design]``'s,
+        and no candidate whose largest coupling of those rules (EA's column of Table 3) is
+        above the one-pass design's.
     """
 
     objective: str = "gain_norm"

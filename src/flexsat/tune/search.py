@@ -238,6 +238,8 @@ class _Search:
         self.start = time.perf_counter()
         self.done: list[_Work] = []
         self.first_feasible: float | None = None
+        # the one-pass design's largest Table 3 coupling, which "keep" may not exceed
+        self.decoupling_limit = math.inf
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.start
@@ -278,6 +280,16 @@ class _Search:
             work.seconds = self.elapsed()
             return False
         work.gain_norm = float(work.design.gain_norm)
+        worst = max((c.ea for c in work.design.decoupling), default=0.0)
+        if work.index == 0:
+            self.decoupling_limit = worst
+        elif self.options.decoupling == "keep" and worst > self.decoupling_limit * (1 + 1e-9):
+            work.error = (
+                f"design: its decoupling (largest coupling {worst:.3g}) is worse than the "
+                f"one-pass design's ({self.decoupling_limit:.3g})"
+            )
+            work.seconds = self.elapsed()
+            return False
         if not work.design.stable:
             work.error = "design: the closed loop is unstable"
             work.seconds = self.elapsed()
