@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from flexsat.design.options import SETTLING_FACTOR, DesignOptions, Requirement
-from flexsat.errors import ConfigError, InputError
+from flexsat.errors import InputError
 from flexsat.names import AXES, COORDINATE_KINDS
 from flexsat.progress import ProgressMode, progress
 from flexsat.requirements import ManoeuvreResult, Verdict, check_requirements
@@ -191,7 +191,6 @@ class _Work:
 
     index: int
     choice: Choice
-    started: float
     design: Design | None = None
     manoeuvres: list[ManoeuvreResult] = dataclasses.field(default_factory=list)
     verdict: Verdict | None = None
@@ -495,11 +494,13 @@ def tune(
     Raises
     ------
     ConfigError
-        When the config has no ``[design]`` or no ``[requirements]``, or a budget <= 0.
+        When the config has no ``[design]`` or no ``[requirements]``.
+    InputError
+        For a budget that is not a positive number of seconds.
     """
     study.require("design", "requirements")
     if not (math.isfinite(budget) and budget > 0):
-        raise ConfigError("--budget", budget, "must be a positive number of seconds")
+        raise InputError(f"budget = {budget!r}: must be a positive number of seconds")
     if options is None:
         options = study.tune if study.tune is not None else TuneOptions()
     seed = options.seed if seed is None else seed
@@ -540,16 +541,16 @@ def tune(
             max_candidates is None or index < max_candidates
         ):
             size = BATCH if max_candidates is None else min(BATCH, max_candidates - index)
-            batch = [_Work(i, search.draw(i), search.elapsed()) for i in range(index, index + size)]
+            batch = [_Work(i, search.draw(i)) for i in range(index, index + size)]
             index += size
             flying = [w for w in batch if search.design_stage(w)]
             search.manoeuvre_stage(flying)
             search.done += batch
             passed += [w for w in flying if w.error is None and w.verdict.passed is not False]
             tick()
-            if not feasible and passed and affordable():
+            waiting = [w for w in passed if w.index not in checked]
+            if not feasible and waiting and affordable():
                 # the first feasible design as early as possible: the best cheap passer now
-                waiting = [w for w in passed if w.index not in checked]
                 finalise(_ranked(waiting, options.objective)[0])
         for work in _ranked(passed, options.objective):
             if len(checked) >= options.finalists or not affordable():
@@ -558,7 +559,8 @@ def tune(
                 finalise(work)
         tick()
     seconds = search.elapsed()
-    records = [w.record(options.objective, w in feasible) for w in search.done]
+    won = {w.index for w in feasible}
+    records = [w.record(options.objective, w.index in won) for w in search.done]
     return TuneResult.from_candidates(
         study,
         records,
