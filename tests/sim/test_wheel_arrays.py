@@ -271,9 +271,9 @@ def _flexsat(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_cli_simulates_a_pyramid_with_a_failed_wheel(tmp_path):
-    # A step (eosat.toml flies a slew within half the torque limit), to saturate the wheels.
+    # A 0.2 rad step (eosat.toml flies a 2 mrad one, inside the torque limit), to saturate the
+    # wheels.
     config = _config(tmp_path, PYRAMID + "failed = [3]\n")
-    config.write_text(config.read_text().replace('profile = "slew"', 'profile = "step"'))
     plot = tmp_path / "wheels.png"
     done = _flexsat(
         "simulate", str(config), "--json", "--t-final", "30", "--dt", "0.5", "--step", "0.2",
