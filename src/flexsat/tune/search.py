@@ -537,15 +537,18 @@ def tune(
                     search.first_feasible = work.seconds
             tick()
 
-        while search.elapsed() < CHEAP_FRACTION * budget and (
+        batch_cost = 0.0  # the dearest batch so far, s: none is started that cannot end
+        while search.elapsed() + batch_cost < CHEAP_FRACTION * budget and (
             max_candidates is None or index < max_candidates
         ):
+            begun = search.elapsed()
             size = BATCH if max_candidates is None else min(BATCH, max_candidates - index)
             batch = [_Work(i, search.draw(i)) for i in range(index, index + size)]
             index += size
             flying = [w for w in batch if search.design_stage(w)]
             search.manoeuvre_stage(flying)
             search.done += batch
+            batch_cost = max(batch_cost, search.elapsed() - begun)
             passed += [w for w in flying if w.error is None and w.verdict.passed is not False]
             tick()
             waiting = [w for w in passed if w.index not in checked]
