@@ -52,8 +52,9 @@ BATCH = 8
 """Candidates drawn, designed and flown together (one :func:`flexsat.sim.simulate_batch`)."""
 
 CHEAP_FRACTION = 0.6
-"""Share of the budget spent drawing candidates and giving them the cheap checks; the rest
-goes to the finalists' expensive checks (the first feasible one is checked as soon as found)."""
+"""Share of the budget spent drawing candidates and giving them the cheap checks until the
+first finalist's checks have been timed (it is checked as soon as one passes the cheap ones);
+then drawing goes on while the finalists still to check fit in what is left."""
 
 _DAMPING_RANGE = (0.02, 0.5)
 """Panel damping ratios tried when the panel modes are moved (log-uniform)."""
@@ -538,9 +539,17 @@ def tune(
             tick()
 
         batch_cost = 0.0  # the dearest batch so far, s: none is started that cannot end
-        while search.elapsed() + batch_cost < CHEAP_FRACTION * budget and (
-            max_candidates is None or index < max_candidates
-        ):
+
+        def drawing() -> bool:
+            """Time for another batch: within the cheap share of the budget until a
+            finalist's cost is known, then up to what the finalists still to check need."""
+            if cost == 0.0:
+                limit = CHEAP_FRACTION * budget
+            else:
+                limit = budget - cost * max(0, options.finalists - len(checked))
+            return search.elapsed() + batch_cost < limit
+
+        while drawing() and (max_candidates is None or index < max_candidates):
             begun = search.elapsed()
             size = BATCH if max_candidates is None else min(BATCH, max_candidates - index)
             batch = [_Work(i, search.draw(i)) for i in range(index, index + size)]
