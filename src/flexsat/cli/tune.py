@@ -119,9 +119,7 @@ def _write(result: Any, study: Any, folder: Path, report: bool) -> tuple[list[st
     (folder / "report").mkdir()
     write_report(build_report(results), results.as_dict(), folder / "report")
     written.append("report/report.html")
-    from flexsat.cli.run import _verdict
-
-    return written, _verdict(results)
+    return written, None if results.verdict is None else results.verdict.ea
 
 
 def run(args: argparse.Namespace) -> int:
