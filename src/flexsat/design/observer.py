@@ -44,6 +44,7 @@ __all__ = [
     "MEASUREMENT_NAMES",
     "ObserverController",
     "SensorOptions",
+    "kalman_gain",
     "measurement_matrix",
     "observer_controller",
     "options_from_config",
@@ -251,6 +252,94 @@ def _loop_matrix(phi, gamma0, gamma1, gain, observer_gain, measurement) -> np.nd
     return big
 
 
+def _check_star_tracker_rate(sensors: SensorOptions, period: float) -> None:
+    if sensors.star_tracker_rate * period < 1.0 - 1e-9:
+        raise ConfigError(
+            "sensors.star_tracker.rate",
+            sensors.star_tracker_rate,
+            f"must be at least the controller's rate 1 / sample_time = {1 / period:g} Hz "
+            "(a slower star tracker is not supported yet)",
+            None,
+        )
+
+
+def kalman_gain(
+    spacecraft: Spacecraft,
+    sensors: SensorOptions,
+    implementation: ImplementationOptions | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The steady-state Kalman filter's gain from the sensor noise, discrete or continuous.
+
+    Parameters
+    ----------
+    spacecraft : Spacecraft
+        The model the filter runs on (its linear model).
+    sensors : SensorOptions
+        Star tracker, gyros and the assumed torque noise.
+    implementation : ImplementationOptions, optional
+        With it, the predictor-form filter on the exact discrete plant (ZOH, delay;
+        python-control's ``dlqe``), the noise per sample. Without it, the continuous filter
+        ``x^' = A x^ + B u + L (y - C x^)`` (``lqe``) with the noise as spectral densities:
+        star tracker ``sigma^2 / rate`` (rad^2 s), gyro ``ARW^2`` (rad^2/s), torque
+        ``process_noise^2 / rate`` (N^2 m^2 s, a torque held over a star-tracker sample).
+
+    Returns
+    -------
+    gain : ndarray, shape (2 nq, 6)
+        L.
+    noise : ndarray, shape (6,)
+        1-sigma noise per sample of each measurement (rad, rad/s); the spectral densities'
+        square roots for the continuous filter (rad sqrt(s), rad/sqrt(s)).
+
+    Raises
+    ------
+    InputError
+        A plant the sensors cannot estimate (a mode on the stability boundary they do not see).
+    flexsat.ConfigError
+        A star tracker slower than the controller.
+    """
+    import control
+
+    a, b = spacecraft.state_matrices()
+    c = measurement_matrix(spacecraft)
+    if implementation is not None:
+        from flexsat.sim.sampled import delayed_zoh
+
+        period = implementation.sample_time
+        _check_star_tracker_rate(sensors, period)
+        plant = delayed_zoh(a, b, period, implementation.delay)
+        noise = np.concatenate(
+            [
+                np.full(3, sensors.star_tracker_noise),
+                np.full(3, sensors.angle_random_walk / math.sqrt(period)),
+            ]
+        )
+        process = plant.gamma0 + plant.gamma1  # a torque held over the whole sample
+        torque = sensors.process_noise**2
+        solve, state = control.dlqe, plant.phi
+    else:
+        held = 1.0 / sensors.star_tracker_rate
+        noise = np.concatenate(
+            [
+                np.full(3, sensors.star_tracker_noise * math.sqrt(held)),
+                np.full(3, sensors.angle_random_walk),
+            ]
+        )
+        process, torque = b, sensors.process_noise**2 * held
+        solve, state = control.lqe, a
+    try:
+        l_gain, _, _ = solve(
+            state, process, c, torque * np.eye(3), np.diag(noise**2), method="scipy"
+        )
+    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        raise InputError(
+            f"[sensors]: no steady-state Kalman filter for {spacecraft.name!r} from star "
+            f"tracker and gyros ({exc}); a mode on the stability boundary that they do not see "
+            "(an undamped panel mode) has no stabilising filter: give the panels damping"
+        ) from exc
+    return np.asarray(l_gain, dtype=float), noise
+
+
 def observer_controller(
     spacecraft: Spacecraft,
     design: object,
@@ -292,20 +381,10 @@ def observer_controller(
     >>> ctrl.stable, ctrl.eigenvalues.size
     (True, 39)
     """
-    import control
-
     from flexsat.sim.sampled import delayed_zoh
     from flexsat.sim.simulate import check_gain
 
     period = implementation.sample_time
-    if sensors.star_tracker_rate * period < 1.0 - 1e-9:
-        raise ConfigError(
-            "sensors.star_tracker.rate",
-            sensors.star_tracker_rate,
-            f"must be at least the controller's rate 1 / sample_time = {1 / period:g} Hz "
-            "(a slower star tracker is not supported yet)",
-            None,
-        )
     from flexsat.design.tracking import reject_integral_action
 
     reject_integral_action(design, "observer_controller")
@@ -314,29 +393,7 @@ def observer_controller(
     a, b = spacecraft.state_matrices()
     plant = delayed_zoh(a, b, period, implementation.delay)
     c = measurement_matrix(spacecraft)
-    noise = np.concatenate(
-        [
-            np.full(3, sensors.star_tracker_noise),
-            np.full(3, sensors.angle_random_walk / math.sqrt(period)),
-        ]
-    )
-    process = plant.gamma0 + plant.gamma1  # a torque held over the whole sample
-    try:
-        l_gain, _, _ = control.dlqe(
-            plant.phi,
-            process,
-            c,
-            sensors.process_noise**2 * np.eye(3),
-            np.diag(noise**2),
-            method="scipy",
-        )
-    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
-        raise InputError(
-            f"[sensors]: no steady-state Kalman filter for {spacecraft.name!r} from star "
-            f"tracker and gyros ({exc}); a mode on the unit circle that they do not see (an "
-            "undamped panel mode) has no stabilising filter: give the panels damping"
-        ) from exc
-    l_gain = np.asarray(l_gain, dtype=float)
+    l_gain, noise = kalman_gain(spacecraft, sensors, implementation)
     big = _loop_matrix(plant.phi, plant.gamma0, plant.gamma1, gain, l_gain, c)
     z = np.linalg.eigvals(big)
     return ObserverController(
