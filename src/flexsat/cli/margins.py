@@ -84,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
     result = analysis.continuous
     if result.note:
         info(f"flexsat margins: {result.note}")
+    for found in (result, analysis.digital):
+        if found is not None:
+            info(f"flexsat margins: loop: {found.loop}")
     for found, kind in ((result, ""), (analysis.digital, "digital loop: ")):
         if found is not None and not found.stable:
             info(f"flexsat margins: WARNING: {kind}not every margin exists: {found.margins.reason}")
@@ -137,8 +140,12 @@ def print_margins(result: LoopMargins) -> None:
     m = result.margins
     nominal = ", ".join(f"{k} = {v:.4g}" for k, v in result.nominal.items())
     imp = result.implementation
+    ctrl = result.controller
+    measured = ctrl is not None and (ctrl.feedback != "state" or ctrl.integral)
     loop = (
-        "u = K x"
+        f"the {ctrl.loop}"
+        if measured
+        else "u = K x"
         if imp is None
         else f"the sampled loop u_k = K x_k (T = {imp.sample_time:g} s, delay {imp.delay:g} s)"
     )
@@ -163,7 +170,8 @@ def print_margins(result: LoopMargins) -> None:
             )
     else:
         print(f"  no loop-at-a-time margins at the wheel torques: {classical.reason}")
-    for location, label in (("input", "wheel torques"), ("output", "states")):
+    outputs = "states" if ctrl is None or ctrl.feedback == "state" else "measured outputs"
+    for location, label in (("input", "wheel torques"), ("output", outputs)):
         d = m.disk[location]
         if not d.stable:
             print(f"  no disk margins at the {label}: {d.reason}")

@@ -68,10 +68,9 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         check_output_file(args.plot, option="--plot")
         check_plot_path(args.plot)
-    from flexsat.design.tracking import require_static_gain
+    from flexsat.design.loop import study_controller
 
     loaded = load(args.config).require("design", "robustness")
-    require_static_gain(loaded.design, "the mu-analysis", loaded.config.source)
     require_requirements(args, loaded)
     sc = loaded.spacecraft
 
@@ -80,11 +79,12 @@ def run(args: argparse.Namespace) -> int:
 
     say("designing the controller ([design])")
     designed = design(sc, loaded.design)
-    gain = designed.gain
+    controller = study_controller(loaded, designed)
+    say(f"loop: {controller.loop}")
     result = study(
         loaded.config.params,
         sc.coordinate_kinds,
-        gain,
+        controller,
         loaded.robustness,
         name=sc.name,
         note=sc.note,
@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     )
     say("gain, phase, delay and disk margins")
     margins = loop_margins(
-        loaded.config.params, gain, loaded.robustness, name=sc.name, note=sc.note
+        loaded.config.params, controller, loaded.robustness, name=sc.name, note=sc.note
     )
     if result.note:
         say(result.note)
@@ -116,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
         print_json(summary)
         return verdict_exit("robust", verdict, strict=args.strict, text=False)
     print(f"{result.name}: mu-analysis over {result.robust_stability.omega.size} frequencies")
+    print(f"  loop: {result.loop}")
     print(f"  {margin_sentence(result)}")
     check = summary["robust_stability"]["verification"]
     if result.stability_margin.destabilised:

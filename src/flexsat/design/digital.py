@@ -233,7 +233,7 @@ class DigitalLoop:
         T and the delay, s.
     eigenvalues : ndarray of complex
         Every closed-loop eigenvalue in z (2 nq, plus 3 for the delayed command when
-        ``delay > 0``).
+        ``delay > 0``, plus 3 for the integrators with integral action).
     stable : bool
         No ``|z| > 1`` (beyond rounding; :func:`discrete_stable`).
     spectral_radius : float
@@ -241,7 +241,9 @@ class DigitalLoop:
     modes : tuple of DigitalMode
         The attitude modes, requested ``e^{lambda T}`` beside obtained.
     matrix : ndarray
-        The closed-loop matrix ``[[Phi + Gamma0 K, Gamma1], [K, 0]]`` of ``[x_k, u_{k-1}]``.
+        The closed-loop matrix ``[[Phi + Gamma0 K, Gamma1], [K, 0]]`` of ``[x_k, u_{k-1}]``
+        (with integral action, of ``[x_k, u_{k-1}, z_k]``: ``z_{k+1} = z_k + T q_a,k``,
+        ``u_k = K x_k + K_i z_k``; :func:`flexsat.design.loop.loop_controller`).
     """
 
     sample_time: float
@@ -348,7 +350,9 @@ def digital_loop(
     spacecraft : Spacecraft
         The model (linearised about the nominal attitude).
     gain : ndarray, shape (3, 2 nq), or a design with ``.gain``
-        K of ``u_k = K x_k``, N m per state unit (the continuous design's, emulated).
+        K of ``u_k = K x_k``, N m per state unit (the continuous design's, emulated); a
+        design with integral action adds its integrators, discretised by forward Euler
+        (``z_{k+1} = z_k + T q_a,k``).
     options : ImplementationOptions
         Sample time and delay.
     requested : mapping axis -> complex, optional
@@ -369,18 +373,12 @@ def digital_loop(
     >>> loop.stable, loop.eigenvalues.size
     (True, 21)
     """
-    from flexsat.design.tracking import reject_integral_action
-    from flexsat.sim.sampled import delayed_zoh
-    from flexsat.sim.simulate import check_gain
+    from flexsat.design.loop import loop_controller
 
-    reject_integral_action(gain, "digital_loop")
-    n = 2 * spacecraft.n_coordinates
     if requested is None and hasattr(gain, "options"):
         requested = gain.options.eigenvalues
-    k = check_gain(gain, n)
     a, b = spacecraft.state_matrices()
-    plant = delayed_zoh(a, b, options.sample_time, options.delay)
-    matrix = plant.closed_loop(k)
+    matrix = loop_controller(spacecraft, gain, implementation=options).closed_loop(a, b)
     z = np.linalg.eigvals(matrix)
     if requested is not None and not isinstance(requested, Mapping):
         requested = dict(zip(AXES, requested, strict=True))

@@ -42,8 +42,16 @@ if TYPE_CHECKING:
     from flexsat.design.observer import SensorOptions
     from flexsat.design.result import Design
     from flexsat.spacecraft import Spacecraft
+    from flexsat.study import Study
 
-__all__ = ["FEEDBACK_KINDS", "LoopController", "closed_loop_matrix", "loop_controller"]
+__all__ = [
+    "FEEDBACK_KINDS",
+    "LoopController",
+    "closed_loop_matrix",
+    "loop_controller",
+    "sampled_plant",
+    "study_controller",
+]
 
 FEEDBACK_KINDS: tuple[str, str, str] = ("state", "output", "observer")
 """What the controller feeds back: the full state, the measured outputs, or an estimate."""
@@ -402,3 +410,49 @@ def loop_controller(
         observer_gain=l_gain,
         observer_eigenvalues=observer_eigenvalues,
     )
+
+
+def study_controller(study: Study, design: Design, *, digital: bool = False) -> LoopController:
+    """The controller of a loaded config: its design with its ``[sensors]``.
+
+    Parameters
+    ----------
+    study : Study
+        From :func:`flexsat.study.load`: ``sensors`` (the observer-based controller when
+        present) and ``implementation``.
+    design : Design
+        The design of ``study.design``.
+    digital : bool
+        The flight software's controller in z (``[implementation]``, which must be present);
+        the continuous controller otherwise.
+
+    Returns
+    -------
+    LoopController
+
+    Raises
+    ------
+    flexsat.ConfigError
+        ``[sensors]`` from which no Kalman filter exists on this model (naming the file), or
+        ``digital`` without ``[implementation]``.
+    """
+    from flexsat.errors import ConfigError, InputError
+
+    if digital and study.implementation is None:
+        raise ConfigError(
+            "implementation", None, "missing section [implementation]", str(study.source)
+        )
+    try:
+        return loop_controller(
+            study.spacecraft,
+            design,
+            sensors=study.sensors,
+            implementation=study.implementation if digital else None,
+        )
+    except ConfigError:
+        raise
+    except InputError as exc:
+        if study.sensors is None:
+            raise
+        reason = str(exc).removeprefix("[sensors]: ")
+        raise ConfigError("sensors", None, reason, str(study.source)) from None

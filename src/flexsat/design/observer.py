@@ -203,6 +203,9 @@ class ObserverController:
         No ``|z| > 1`` beyond rounding.
     state_feedback : DigitalLoop
         The digital loop with the state measured (its attitude modes beside the request).
+    integral_gain : ndarray, shape (3, 3), or None
+        K_i of the design's integral action: the integrators ``z_{k+1} = z_k + T q_st,k`` of
+        the star tracker's angles (``eigenvalues`` then has 3 more).
     """
 
     gain: np.ndarray
@@ -216,6 +219,7 @@ class ObserverController:
     observer_eigenvalues: np.ndarray
     stable: bool
     state_feedback: DigitalLoop
+    integral_gain: np.ndarray | None = None
 
     @property
     def spectral_radius(self) -> float:
@@ -234,8 +238,11 @@ class ObserverController:
         }
 
 
-def _loop_matrix(phi, gamma0, gamma1, gain, observer_gain, measurement) -> np.ndarray:
-    """Closed loop of plant and controller on [x, u_{k-1}, x^] (2 n + 3)."""
+def _loop_matrix(
+    phi, gamma0, gamma1, gain, observer_gain, measurement, integral_gain=None, period=None
+) -> np.ndarray:
+    """Closed loop of plant and controller on [x, u_{k-1}, x^] (2 n + 3), then [z] with
+    integral action (``z_{k+1} = z_k + T q_st,k``, ``u_k = K x^_k + K_i z_k``)."""
     n = phi.shape[0]
     m = gain.shape[0]
     big = np.zeros((2 * n + m, 2 * n + m))
@@ -249,7 +256,17 @@ def _loop_matrix(phi, gamma0, gamma1, gain, observer_gain, measurement) -> np.nd
     big[n + m :, :n] = observer_gain @ measurement
     big[n + m :, n : n + m] = gamma1
     big[n + m :, n + m :] = phi + gamma0 @ gain - observer_gain @ measurement
-    return big
+    if integral_gain is None:
+        return big
+    size = 2 * n + m
+    out = np.zeros((size + 3, size + 3))
+    out[:size, :size] = big
+    out[:n, size:] = gamma0 @ integral_gain
+    out[n : n + m, size:] = integral_gain
+    out[n + m : size, size:] = gamma0 @ integral_gain
+    out[size:, :n] = period * measurement[:3]  # the star tracker's angles
+    out[size:, size:] = np.eye(3)
+    return out
 
 
 def _check_star_tracker_rate(sensors: SensorOptions, period: float) -> None:
@@ -385,16 +402,16 @@ def observer_controller(
     from flexsat.sim.simulate import check_gain
 
     period = implementation.sample_time
-    from flexsat.design.tracking import reject_integral_action
-
-    reject_integral_action(design, "observer_controller")
     n = 2 * spacecraft.n_coordinates
     gain = check_gain(design, n)
     a, b = spacecraft.state_matrices()
     plant = delayed_zoh(a, b, period, implementation.delay)
     c = measurement_matrix(spacecraft)
     l_gain, noise = kalman_gain(spacecraft, sensors, implementation)
-    big = _loop_matrix(plant.phi, plant.gamma0, plant.gamma1, gain, l_gain, c)
+    integral_gain = getattr(design, "integral_gain", None)
+    big = _loop_matrix(
+        plant.phi, plant.gamma0, plant.gamma1, gain, l_gain, c, integral_gain, period
+    )
     z = np.linalg.eigvals(big)
     return ObserverController(
         gain=gain,
@@ -408,4 +425,5 @@ def observer_controller(
         observer_eigenvalues=np.linalg.eigvals(plant.phi - l_gain @ c),
         stable=discrete_stable(z, period),
         state_feedback=digital_loop(spacecraft, design, implementation),
+        integral_gain=integral_gain,
     )

@@ -140,6 +140,74 @@ def static_lower_lft(sys: control.StateSpace, K: np.ndarray) -> control.StateSpa
     return _static_close(sys, K, first=False)
 
 
+def dynamic_lower_lft(sys: control.StateSpace, K: control.StateSpace) -> control.StateSpace:
+    """Close the last outputs y into the last inputs u of ``sys`` through a dynamic u = K(s) y.
+
+    The controller's states join the plant's: ``sys`` is augmented with them as integrators
+    ``xi' = v`` (an input ``v``, an output ``xi``), and the static gain
+    ``[u; v] = [[D_K, C_K], [B_K, A_K]] [y; xi]`` closes it (:func:`static_lower_lft`).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Plant with inputs [w; u] and outputs [z; y].
+    K : control.StateSpace
+        Controller from y to u (same time domain as ``sys``; positive feedback u = K y).
+
+    Returns
+    -------
+    control.StateSpace
+        From w to z, states ``[x, xi]``.
+
+    Examples
+    --------
+    A first-order plant x' = -x + w + u, z = y = x under the integrator u = -xi, xi' = y:
+
+    >>> import control, numpy as np
+    >>> P = control.ss([[-1.0]], [[1.0, 1.0]], [[1.0], [1.0]], np.zeros((2, 2)))
+    >>> K = control.ss([[0.0]], [[1.0]], [[-1.0]], [[0.0]])
+    >>> closed = dynamic_lower_lft(P, K)
+    >>> sorted(np.round(np.linalg.eigvals(closed.A), 6).tolist(), key=lambda z: z.imag)
+    [(-0.5-0.866025j), (-0.5+0.866025j)]
+    """
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    Ak, Bk, Ck, Dk = (np.asarray(m, dtype=float) for m in (K.A, K.B, K.C, K.D))
+    n, nk = A.shape[0], Ak.shape[0]
+    nu, ny = Dk.shape
+    if ny > C.shape[0] or nu > B.shape[1]:
+        raise LFTError(
+            f"controller with {ny} inputs and {nu} outputs does not fit a system with "
+            f"{sys.noutputs} outputs and {sys.ninputs} inputs"
+        )
+    if not _same_domain(sys, K):
+        raise LFTError(f"controller dt = {K.dt} differs from the system's dt = {sys.dt}")
+    dt = sys.dt
+    # xi' = v (continuous) or xi_{k+1} = v (discrete): the controller's state update is the
+    # static gain's v, so the augmented state matrix has no xi term.
+    big_a = np.zeros((n + nk, n + nk))
+    big_a[:n, :n] = A
+    big_b = np.zeros((n + nk, B.shape[1] + nk))
+    big_b[:n, : B.shape[1]] = B
+    big_b[n:, B.shape[1] :] = np.eye(nk)
+    big_c = np.zeros((C.shape[0] + nk, n + nk))
+    big_c[: C.shape[0], :n] = C
+    big_c[C.shape[0] :, n:] = np.eye(nk)
+    big_d = np.zeros((C.shape[0] + nk, B.shape[1] + nk))
+    big_d[: C.shape[0], : B.shape[1]] = D
+    # inputs [w; u; v] and outputs [z; y; xi]: the loop channels are the last nu + nk inputs
+    # and ny + nk outputs, in that order
+    augmented = control.ss(big_a, big_b, big_c, big_d, dt)
+    gain = np.block([[Dk, Ck], [Bk, Ak]])
+    return static_lower_lft(augmented, gain)
+
+
+def _same_domain(a: control.StateSpace, b: control.StateSpace) -> bool:
+    """True when both systems are continuous, or discrete with the same sample time."""
+    da = 0 if a.dt in (0, None) else a.dt
+    db = 0 if b.dt in (0, None) else b.dt
+    return da == db or (da is True or db is True)
+
+
 def static_upper_lft(sys: control.StateSpace, Delta: np.ndarray) -> control.StateSpace:
     """Close the first outputs z into the first inputs w of ``sys`` through w = Delta z.
 

@@ -34,7 +34,12 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+    from flexsat.design.loop import LoopController
+
 __all__ = ["RobustnessStudy", "analyse", "study"]
+
+STATE_FEEDBACK = "state feedback u = K x, continuous"
+"""The loop of a bare gain (:attr:`flexsat.design.loop.LoopController.loop`'s words)."""
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,8 @@ class RobustnessStudy:
         Why the destabilising parameter values are outside the physical model's validity (e.g.
         hub inertias that break the triangle inequality; the LFT extends the model beyond it),
         None when they are a valid spacecraft or there are none.
+    loop : str
+        The loop analysed, in words (:attr:`flexsat.design.loop.LoopController.loop`).
     """
 
     name: str
@@ -71,6 +78,7 @@ class RobustnessStudy:
     stability_margin: StabilityMargin
     note: str | None
     unphysical: str | None = None
+    loop: str = STATE_FEEDBACK
 
     @property
     def margin_bounds(self) -> tuple[float, float]:
@@ -157,6 +165,7 @@ class RobustnessStudy:
         return {
             "spacecraft": self.name,
             "note": self.note,
+            "loop": self.loop,
             "robust_stability": {
                 "margin_bounds": list(margin.margin_bounds),
                 "margin_gap": margin.gap,
@@ -202,7 +211,7 @@ def _peaks(response: MuResponse) -> dict[str, float]:
 def study(
     params: SpacecraftParams,
     kinds: Sequence[str],
-    gain: np.ndarray,
+    gain: np.ndarray | LoopController,
     options: RobustnessOptions,
     *,
     name: str = "",
@@ -210,7 +219,7 @@ def study(
     progress: Callable[[str], None] | None = None,
     progress_mode: ProgressMode = "silent",
 ) -> RobustnessStudy:
-    """RS, NP and RP of the spacecraft closed by u = K x, and its certified RS margin.
+    """RS, NP and RP of the spacecraft closed by its controller, and its certified RS margin.
 
     Parameters
     ----------
@@ -218,8 +227,10 @@ def study(
         The model (its values are replaced by the parameters' nominal values).
     kinds : sequence of str
         Coordinate kinds (``Spacecraft.coordinate_kinds``), for the performance weights.
-    gain : ndarray, shape (3, 2 nq)
-        State feedback u = K x, N m per state unit.
+    gain : ndarray, shape (3, 2 nq), or LoopController
+        State feedback u = K x, N m per state unit; or the continuous controller that flies
+        (:func:`flexsat.design.loop.loop_controller`: output feedback, observer-based, with
+        integrators), whose states then join the uncertain loop.
     options : RobustnessOptions
         The ``[robustness]`` section.
     name, note : str, optional
@@ -301,6 +312,7 @@ def study(
         )
     uncertain = tuple(p for p in options.parameters if p.spread > 0)
     result = RobustnessStudy(
+        loop=getattr(gain, "loop", STATE_FEEDBACK),
         name=name,
         parameters=uncertain,
         robust_stability=rs,
@@ -354,22 +366,24 @@ def analyse(
     Returns
     -------
     RobustnessStudy
+        On the continuous loop that flies (:func:`flexsat.design.loop.study_controller`: with
+        ``[sensors]`` the observer-based controller, with integral action its integrators).
     """
     from flexsat.design import design
+    from flexsat.design.loop import study_controller
     from flexsat.study import load
 
     loaded = load(path).require("design", SECTION)
-    from flexsat.design.tracking import require_static_gain
-
-    require_static_gain(loaded.design, "the mu-analysis", loaded.config.source)
     sc = loaded.spacecraft
     if progress:
         progress("designing the controller ([design])")
-    gain = design(sc, loaded.design).gain
+    controller = study_controller(loaded, design(sc, loaded.design))
+    if progress:
+        progress(f"loop: {controller.loop}")
     return study(
         loaded.config.params,
         sc.coordinate_kinds,
-        gain,
+        controller,
         loaded.robustness,
         name=sc.name,
         note=sc.note,

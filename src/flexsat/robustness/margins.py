@@ -26,8 +26,15 @@ closed by the same static gain; the loop is broken at the wheel torques (or the 
 that z-domain loop, and the frequency response is ``L(e^{j omega T})`` up to the Nyquist
 frequency pi / T. Its delay margin is phase margin / crossover frequency, in seconds and in
 samples: a continuous (fractional) added delay, beyond the configured one; an added delay of
-whole samples (``z^-k``, exact) is tolerated up to ``delay_margin_whole_samples``. A design
-with integral action is refused (the sampled law has no error integrators).
+whole samples (``z^-k``, exact) is tolerated up to ``delay_margin_whole_samples``.
+
+The loop that flies
+-------------------
+With ``[sensors]`` (the observer-based controller), ``[design] feedback = "output"`` or
+``integral = true``, :func:`analyse_all_margins` breaks the loop of the plant and that
+controller (:func:`flexsat.design.loop.loop_controller`: continuous, or the flight software's
+in z), at the wheel torques (input) and at what the controller measures (output); every
+output says which loop (``"loop"``).
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from flexsat.errors import InputError
 from flexsat.robust import Margins, margins
 from flexsat.robustness.options import RobustnessOptions
 from flexsat.spacecraft import SpacecraftParams, build, perturb
@@ -49,7 +57,9 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+    from flexsat.design import Design
     from flexsat.design.digital import ImplementationOptions
+    from flexsat.design.loop import LoopController
 
 __all__ = [
     "LoopMargins",
@@ -78,6 +88,9 @@ class LoopMargins:
         The model's note (effective terms).
     implementation : ImplementationOptions or None
         The sampled loop's sample time and delay; None for the continuous loop.
+    controller : LoopController or None
+        The controller the loop was closed with (:func:`flexsat.design.loop.loop_controller`);
+        None: the static state feedback u = K x.
     """
 
     name: str
@@ -85,6 +98,7 @@ class LoopMargins:
     margins: Margins
     note: str | None
     implementation: ImplementationOptions | None = None
+    controller: LoopController | None = None
 
     @property
     def digital(self) -> bool:
@@ -94,6 +108,12 @@ class LoopMargins:
     @property
     def loop(self) -> str:
         """The loop, in words."""
+        ctrl = self.controller
+        if ctrl is not None and (ctrl.feedback != "state" or ctrl.integral):
+            where = "states" if ctrl.feedback == "state" else "measured outputs"
+            if ctrl.digital:
+                where = f"sampled {where}"
+            return f"{ctrl.loop}, broken at the wheel torques (input) or the {where} (output)"
         if self.implementation is None:
             return (
                 "state feedback u = K x, broken at the wheel torques (input) or the states (output)"
@@ -126,6 +146,8 @@ class LoopMargins:
             "loop": self.loop,
             "nominal": dict(self.nominal),
         }
+        if self.controller is not None and self.controller.observer_eigenvalues is not None:
+            out["observer_eigenvalues"] = self.controller.observer_eigenvalues
         if self.implementation is not None:
             out["sample_time"] = self.implementation.sample_time
             out["delay"] = self.implementation.delay
@@ -176,10 +198,14 @@ class LoopMargins:
             lines.append(f"disk: alpha {worst.disk_margin:.3g} ({worst.disk_margin_at})")
         axes[1, 0].text(0.05, 0.95, "\n".join(lines), va="top", family="monospace")
         if self.name:
+            feedback = "state" if self.controller is None else self.controller.feedback
+            kind = {"state": "state-feedback", "output": "output-feedback"}.get(
+                feedback, "observer-based"
+            )
             kind = (
-                "state-feedback loop"
+                f"{kind} loop"
                 if self.implementation is None
-                else f"sampled loop (T = {self.implementation.sample_time:g} s, delay "
+                else f"sampled {kind} loop (T = {self.implementation.sample_time:g} s, delay "
                 f"{self.implementation.delay:g} s)"
             )
             fig.suptitle(f"{self.name}: margins of the {kind}")
@@ -241,7 +267,7 @@ def digital_plant(
 
 def loop_margins(
     params: SpacecraftParams,
-    gain: np.ndarray,
+    gain: np.ndarray | Design | LoopController,
     options: RobustnessOptions | None = None,
     *,
     name: str = "",
@@ -249,15 +275,18 @@ def loop_margins(
     implementation: ImplementationOptions | None = None,
 ) -> LoopMargins:
     """Loop-at-a-time classical margins at the wheel torques and disk margins at the input and
-    the output of the spacecraft closed by u = K x (or, with ``implementation``, of the
-    sampled loop u_k = K x_k).
+    the output of the spacecraft closed by its controller: u = K x (or, with
+    ``implementation``, the sampled loop u_k = K x_k), or any controller that flies.
 
     Parameters
     ----------
     params : SpacecraftParams
         The model.
-    gain : ndarray, shape (3, 2 nq), or a Design
-        State feedback u = K x, N m per state unit (a design's ``gain``).
+    gain : ndarray, shape (3, 2 nq), Design or LoopController
+        State feedback u = K x, N m per state unit (a design's ``gain``); a Design (its
+        output feedback on the measurements, its integral action as a dynamic controller); or
+        the controller itself (:func:`flexsat.design.loop.loop_controller`, e.g. observer-based,
+        continuous or digital), broken at the plant input and at what it measures.
     options : RobustnessOptions, optional
         The ``[robustness]`` section: its parameters' nominal values are set on the model first.
     name, note : str, optional
@@ -278,8 +307,8 @@ def loop_margins(
     Raises
     ------
     InputError
-        ``gain`` is a design with integral action (the margins are of the static state
-        feedback; the sampled law has no error integrators).
+        A digital ``LoopController`` whose timing differs from ``implementation``, or a
+        continuous one with ``implementation``.
 
     Examples
     --------
@@ -304,26 +333,24 @@ def loop_margins(
     >>> sampled.margins.dt, sampled.stable
     (0.1, True)
     """
-    if implementation is not None:
-        from flexsat.design.tracking import reject_integral_action
+    from flexsat.design.loop import LoopController, loop_controller
 
-        reject_integral_action(gain, "the digital margins (loop_margins with implementation)")
-    elif getattr(gain, "integral_gain", None) is not None:
-        from flexsat.errors import InputError
-
-        raise InputError(
-            "loop_margins: the design has integral action ([design] integral = true); the "
-            "margins are of the static state feedback only and would leave the integrators out"
-        )
-    gain = np.asarray(getattr(gain, "gain", gain), dtype=float)
     nominal: dict[str, float] = {}
     if options is not None:
         nominal = {p.name: p.nominal for p in options.parameters}
         params = perturb(params, nominal)
-    plant = build(params).linearize()
+    model = build(params)
+    if isinstance(gain, LoopController):
+        controller = gain
+        implementation = _timing(controller, implementation)
+    else:
+        controller = loop_controller(model, gain, implementation=implementation)
+    a, b = model.state_matrices()
+    plant = controller.plant(a, b, model.linearize().input_labels)
     if implementation is not None:
         plant = digital_plant(plant, implementation)
-    found = margins(plant, gain, feedback="positive", locations=("input", "output"))
+    law = controller.system() if controller.dynamic else controller.d
+    found = margins(plant, law, feedback="positive", locations=("input", "output"))
     kept = {loc: c for loc, c in found.classical.items() if loc == "input"}
     return LoopMargins(
         name=name,
@@ -331,7 +358,37 @@ def loop_margins(
         margins=dataclasses.replace(found, classical=kept),
         note=note,
         implementation=implementation,
+        controller=controller,
     )
+
+
+def _timing(
+    controller: LoopController, implementation: ImplementationOptions | None
+) -> ImplementationOptions | None:
+    """The sampled loop's timing: the digital controller's, which ``implementation`` (when
+    given) must agree with; None for a continuous controller, which ``implementation`` must
+    not sample."""
+    from flexsat.design.digital import ImplementationOptions
+
+    if controller.sample_time is None:
+        if implementation is not None:
+            raise InputError(
+                "loop_margins: a continuous controller with implementation= (make the digital "
+                "controller with loop_controller(..., implementation=))"
+            )
+        return None
+    if implementation is None:
+        return ImplementationOptions(controller.sample_time, controller.delay)
+    if (implementation.sample_time, implementation.delay) != (
+        controller.sample_time,
+        controller.delay,
+    ):
+        raise InputError(
+            f"loop_margins: implementation (T = {implementation.sample_time:g} s, delay "
+            f"{implementation.delay:g} s) differs from the digital controller's (T = "
+            f"{controller.sample_time:g} s, delay {controller.delay:g} s)"
+        )
+    return implementation
 
 
 @dataclass(frozen=True)
@@ -392,28 +449,30 @@ def analyse_all_margins(path: str | Path, *, digital: bool = True) -> MarginsAna
 
     Raises
     ------
-    InputError
-        A design with integral action (refused for the continuous margins too).
+    flexsat.ConfigError
+        ``[sensors]`` from which no Kalman filter exists on this model.
     """
     from flexsat.design import design
-    from flexsat.design.tracking import require_static_gain
+    from flexsat.design.loop import study_controller
     from flexsat.study import load
 
     loaded = load(path).require("design")
-    require_static_gain(loaded.design, "flexsat margins", loaded.config.source)
     sc = loaded.spacecraft
     found = design(sc, loaded.design)
     continuous = loop_margins(
-        loaded.config.params, found.gain, loaded.robustness, name=sc.name, note=sc.note
+        loaded.config.params,
+        study_controller(loaded, found),
+        loaded.robustness,
+        name=sc.name,
+        note=sc.note,
     )
     sampled = None
     if digital and loaded.implementation is not None:
         sampled = loop_margins(
             loaded.config.params,
-            found,
+            study_controller(loaded, found, digital=True),
             loaded.robustness,
             name=sc.name,
             note=sc.note,
-            implementation=loaded.implementation,
         )
     return MarginsAnalysis(continuous, sampled)

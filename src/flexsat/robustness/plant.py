@@ -8,14 +8,17 @@
    refused by name (:func:`parameter_lft`).
 2. The generalised plant is assembled block by block by signal name (:class:`BlockSystem`):
    inputs ``w_real``, ``w_unmodelled``, ``disturbance``, ``u`` and outputs ``z_real``,
-   ``z_unmodelled``, ``errors``, ``x``; closing u = K x leaves the loop of
-   :func:`uncertain_loop`, whose channels are picked by name.
+   ``z_unmodelled``, ``errors``, ``y`` (the state, or what the controller measures); closing
+   u = K x, or the dynamic controller that flies (observer-based, integrators:
+   :func:`flexsat.robust.dynamic_lower_lft`), leaves the loop of :func:`uncertain_loop`, whose
+   channels are picked by name.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import control
 import numpy as np
@@ -25,12 +28,16 @@ from flexsat.robust import (
     ParameterTerm,
     RealParameter,
     SecondOrderLFT,
+    dynamic_lower_lft,
     second_order_lft,
     static_lower_lft,
     weighted_uncertainty,
 )
 from flexsat.robustness.options import SECTION, RobustnessOptions, UncertainParameter
 from flexsat.spacecraft import SpacecraftParams, matrices, perturb
+
+if TYPE_CHECKING:
+    from flexsat.design.loop import LoopController
 
 __all__ = ["BlockSystem", "UncertainLoop", "parameter_lft", "uncertain_loop"]
 
@@ -236,11 +243,11 @@ class UncertainLoop:
 def uncertain_loop(
     lft: SecondOrderLFT,
     kinds: Sequence[str],
-    gain: np.ndarray,
+    gain: np.ndarray | LoopController,
     options: RobustnessOptions,
 ) -> UncertainLoop:
-    """Close u = K x on the generalised plant of the parameter LFT, the weights and the
-    unmodelled dynamics.
+    """Close the controller (u = K x, or a dynamic one on measurements) on the generalised
+    plant of the parameter LFT, the weights and the unmodelled dynamics.
 
     Parameters
     ----------
@@ -248,8 +255,10 @@ def uncertain_loop(
         From :func:`parameter_lft`: inputs [w; T], outputs [z; x].
     kinds : sequence of str
         Coordinate kinds (``Spacecraft.coordinate_kinds``), for the performance weights.
-    gain : ndarray, shape (3, 2 nq)
-        State feedback u = K x, N m per state unit.
+    gain : ndarray, shape (3, 2 nq), or LoopController
+        State feedback u = K x, N m per state unit; or the continuous controller that flies
+        (:func:`flexsat.design.loop.loop_controller`: output feedback, observer-based, with
+        integrators), closed on its measurements ``y = C x`` (its states join the loop's).
     options : RobustnessOptions
         The unmodelled dynamics and the performance weights.
 
@@ -258,7 +267,25 @@ def uncertain_loop(
     UncertainLoop
         The wheel torque is T = u + w_unmodelled + disturbance weight x d; the errors are the
         coordinates over what each may be (pointing, deflection, twist).
+
+    Raises
+    ------
+    InputError
+        A digital controller (the parameter LFT is continuous: analyse the continuous one).
     """
+    from flexsat.design.loop import LoopController
+
+    if isinstance(gain, LoopController):
+        if gain.digital:
+            raise InputError(
+                "uncertain_loop: the mu-analysis is continuous; give the continuous controller "
+                "(loop_controller without implementation=)"
+            )
+        controller = gain
+        measurement = controller.measurement
+    else:
+        controller = None
+        measurement = None
     P = lft.plant
     A, B, C, D = (np.asarray(x) for x in (P.A, P.B, P.C, P.D))
     nr, nx = lft.n_delta, A.shape[0]
@@ -277,11 +304,15 @@ def uncertain_loop(
              "bending": perf.deflection, "torsion": perf.twist}  # fmt: skip
     errors = np.zeros((nq, nx))
     errors[:, :nq] = np.diag([1.0 / scale[k] for k in kinds])
+    if measurement is None:
+        measurement = np.eye(nx)
     plant = BlockSystem(
         states=(("x", nx), ("weight", Aw.shape[0])),
         inputs=(("w_real", nr), ("w_unmodelled", nc), ("disturbance", 3), ("u", 3)),
-        outputs=(("z_real", nr), ("z_unmodelled", nc), ("errors", nq), ("x", nx)),
-    )
+        outputs=(
+            ("z_real", nr), ("z_unmodelled", nc), ("errors", nq), ("y", measurement.shape[0])
+        ),
+    )  # fmt: skip
     plant.A["x", "x"] = A
     plant.A["weight", "weight"] = Aw
     plant.B["x", "w_real"] = Bw
@@ -297,9 +328,14 @@ def uncertain_loop(
     plant.C["z_unmodelled", "weight"] = Cw
     plant.D["z_unmodelled", "u"] = Dw
     plant.C["errors", "x"] = errors
-    plant.C["x", "x"] = np.eye(nx)
-    closed = static_lower_lft(plant.system(), np.asarray(gain, dtype=float))
-    # Closing u = K x removes the last input and output groups.
+    plant.C["y", "x"] = measurement
+    if controller is None:
+        closed = static_lower_lft(plant.system(), np.asarray(gain, dtype=float))
+    elif controller.dynamic:
+        closed = dynamic_lower_lft(plant.system(), controller.system())
+    else:
+        closed = static_lower_lft(plant.system(), controller.d)
+    # Closing the controller removes the last input and output groups.
     inputs = {k: v for k, v in plant.inputs.items() if k != "u"}
-    outputs = {k: v for k, v in plant.outputs.items() if k != "x"}
+    outputs = {k: v for k, v in plant.outputs.items() if k != "y"}
     return UncertainLoop(closed, inputs, outputs, [list(map(int, b)) for b in lft.blocks])
