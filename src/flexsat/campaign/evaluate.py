@@ -1,14 +1,19 @@
 """The campaign's evaluator: closed-loop metrics of a batch of sampled spacecraft.
 
 Each sample is the nominal spacecraft with some physical parameters drawn from their
-distributions, closed by the nominal design's gain, fixed over the campaign (the controller that
-flies is designed once, on the nominal model). Per sample, vectorised over a chunk:
+distributions, closed by the nominal design's controller, fixed over the campaign (the
+controller that flies is designed once, on the nominal model). Per sample, vectorised over a
+chunk:
 
-* ``"eigenvalues"``: the closed-loop eigenvalues of ``A + B K`` (C = I), from the model's batch
-  builders and one batched ``numpy.linalg.eigvals`` on the stacked matrices: stable?, largest real
-  part, worst damping ratio and the frequency of that mode;
+* ``"eigenvalues"``: the closed-loop eigenvalues of ``A + B K`` (C = I), or, with a dynamic
+  controller (``[sensors]``: the observer-based controller, its filter designed on the nominal
+  model; integral action), of the whole loop of plant and controller
+  (:meth:`flexsat.design.loop.LoopController.closed_loop`, continuous), from the model's batch
+  builders and one batched ``numpy.linalg.eigvals`` on the stacked matrices: stable?, largest
+  real part, worst damping ratio and the frequency of that mode;
 * ``"manoeuvre"``: the above, plus the step manoeuvre of ``[simulation]`` by the batched nonlinear
-  simulation (:func:`flexsat.sim.simulate_batch`) and its metrics;
+  simulation (:func:`flexsat.sim.simulate_batch`) and its metrics (under the state-feedback
+  gain: the batched simulation has no observer);
 
 and whether the requirements of ``[campaign.requirements]`` hold (``requirements_met``).
 """
@@ -47,6 +52,9 @@ class SpacecraftContext:
     manoeuvre : mapping
         Keyword arguments of :func:`flexsat.sim.simulate_batch` besides the arrays and gains
         (``references``, ``t_final``, ...); empty for ``"eigenvalues"``.
+    controller : LoopController or None
+        The continuous controller that flies when it is not the static state gain (observer,
+        integrators, output feedback): the eigenvalues are of its whole loop.
     """
 
     params: Any
@@ -55,6 +63,19 @@ class SpacecraftContext:
     requirements: Requirements
     band_split: float = math.inf
     manoeuvre: Mapping[str, Any] = field(default_factory=dict)
+    controller: Any = None
+
+    @property
+    def loop(self) -> str:
+        """The loop whose eigenvalues are computed, in words (the ``"loop"`` of the outputs)."""
+        words = (
+            "state feedback u = K x, continuous"
+            if self.controller is None
+            else (self.controller.loop)
+        )
+        if self.compute == "manoeuvre" and self.controller is not None:
+            words += "; manoeuvres under the state-feedback gain u = K x (no observer)"
+        return words
 
 
 def band_split(a: np.ndarray, b: np.ndarray, gain: np.ndarray, n_attitude: int = 3) -> float:
@@ -95,9 +116,14 @@ def band_split(a: np.ndarray, b: np.ndarray, gain: np.ndarray, n_attitude: int =
 
 
 def closed_loop_metrics(
-    a: np.ndarray, b: np.ndarray, gain: np.ndarray, split: float = math.inf
+    a: np.ndarray,
+    b: np.ndarray,
+    gain: np.ndarray,
+    split: float = math.inf,
+    controller: Any = None,
 ) -> dict[str, np.ndarray]:
-    """Stability and damping of stacked closed loops ``A + B K`` (C = I).
+    """Stability and damping of stacked closed loops ``A + B K`` (C = I), or of the whole loops
+    of a dynamic controller.
 
     Parameters
     ----------
@@ -110,6 +136,10 @@ def closed_loop_metrics(
     split : float, optional
         Modes slower than this are attitude modes, the others panel modes (rad/s), see
         :func:`band_split`.
+    controller : LoopController, optional
+        A continuous controller (:func:`flexsat.design.loop.loop_controller`): the
+        eigenvalues are then those of plant and controller together (its filter's among
+        them), ``gain`` unused.
 
     Returns
     -------
@@ -120,7 +150,10 @@ def closed_loop_metrics(
         (|lambda| of that mode, rad/s), ``attitude_damping`` and ``panel_damping`` (smallest
         damping ratio of the modes below and above ``split``; NaN when there are none).
     """
-    eigenvalues = np.linalg.eigvals(a + b @ gain)
+    if controller is None:
+        eigenvalues = np.linalg.eigvals(a + b @ gain)
+    else:
+        eigenvalues = np.linalg.eigvals(controller.closed_loop(a, b))
     magnitude = np.abs(eigenvalues)
     # A zero eigenvalue has no damping ratio; call it 0 (it is not asymptotically stable).
     damping = -eigenvalues.real / np.where(magnitude > 0, magnitude, 1.0)
@@ -168,7 +201,9 @@ def evaluate(
 
     matrices = spacecraft.matrices(context.params, parameters)
     a, b = spacecraft.state_space(matrices)
-    metrics = closed_loop_metrics(a, b, context.gain, context.band_split)
+    metrics = closed_loop_metrics(
+        a, b, context.gain, context.band_split, controller=context.controller
+    )
     req = context.requirements
     met = metrics["stable"].copy()
     met &= _met(metrics["attitude_damping"], req.min_attitude_damping, upper=False)

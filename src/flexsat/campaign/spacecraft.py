@@ -175,7 +175,11 @@ def build_campaign(
     """Read a config and make its campaign: sampler, nominal gain, evaluator, identity.
 
     The gain is the nominal design's (:func:`flexsat.design.design` on the nominal spacecraft with
-    the config's ``[design]``), computed once here and fixed over the campaign.
+    the config's ``[design]``), computed once here and fixed over the campaign; with
+    ``[sensors]`` (the observer-based controller, its filter on the nominal model), integral
+    action or output feedback, the samples' eigenvalues are of the whole loop with that
+    controller (:func:`flexsat.design.loop.study_controller`, continuous;
+    ``spec.context.loop`` says which).
 
     Parameters
     ----------
@@ -217,6 +221,7 @@ def build_campaign(
     """
     from flexsat import __version__
     from flexsat.design import design
+    from flexsat.design.loop import study_controller
     from flexsat.study import load
 
     loaded = load(config).require("campaign", "design")
@@ -235,9 +240,6 @@ def build_campaign(
     settings = dataclasses.replace(settings, **overrides)
     distributions = absolute_distributions(settings, loaded.config.params)
     nominal = loaded.spacecraft
-    from flexsat.design.tracking import require_static_gain
-
-    require_static_gain(loaded.design, "a campaign", loaded.config.source)
     if settings.compute == "manoeuvre" and loaded.simulation.profile != "step":
         from flexsat.errors import ConfigError
 
@@ -247,7 +249,20 @@ def build_campaign(
             'a campaign\'s manoeuvre is a step (simulate_batch); use profile = "step"',
             str(loaded.config.source),
         )
-    gain = design(nominal, loaded.design).gain
+    found = design(nominal, loaded.design)
+    if settings.compute == "manoeuvre" and found.integral_gain is not None:
+        from flexsat.errors import ConfigError
+
+        raise ConfigError(
+            "design.integral",
+            True,
+            "a campaign's manoeuvres (simulate_batch) fly the static state gain and would "
+            'leave the integrators out; use compute = "eigenvalues" (the whole loop) or '
+            "integral = false",
+            str(loaded.config.source),
+        )
+    gain = found.gain
+    controller = study_controller(loaded, found)
     a, b = nominal.state_matrices()
     manoeuvre = (
         _manoeuvre_settings(loaded.simulation, settings) if settings.compute == "manoeuvre" else {}
@@ -259,6 +274,9 @@ def build_campaign(
         requirements=settings.requirements,
         band_split=band_split(a, b, gain),
         manoeuvre=manoeuvre,
+        controller=None
+        if controller.feedback == "state" and not controller.integral
+        else (controller),
     )
     document = dict(loaded.document)
     document["campaign"] = {

@@ -153,7 +153,8 @@ def run(args: argparse.Namespace) -> int:
             f"{spec.chunk_size:,} on {engine} -> {args.out}"
         )
 
-    document: dict[str, Any] = {}
+    document: dict[str, Any] = {"loop": spec.context.loop}
+    info(f"campaign: loop: {spec.context.loop}")
     verdicts: list[Any] = []
 
     def summarise(table: Any, outcome: Any) -> None:
