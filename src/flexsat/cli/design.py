@@ -87,10 +87,6 @@ def run(args: argparse.Namespace) -> int:
     study = load(path).require("design")
     options = study.design
     require_requirements(args, study)
-    if study.implementation is not None:
-        from flexsat.design.tracking import require_static_gain
-
-        require_static_gain(options, "the digital loop of [implementation]", study.source)
     if args.plot is not None:
         check_output_file(args.plot, option="--plot")
         check_plot_path(args.plot)
@@ -132,13 +128,34 @@ def run(args: argparse.Namespace) -> int:
             # No filter for these sensors on this model: the config's [sensors] asks for it.
             reason = str(exc).removeprefix("[sensors]: ")
             raise ConfigError("sensors", None, reason, str(study.source)) from None
+    from flexsat.design.loop import loop_decoupling, study_controller
+
+    # The loop that flies (the digital one with [implementation]) and Table 3 measured on it.
+    flying = study_controller(study, result, digital=study.implementation is not None)
+    decoupling = loop_decoupling(study.spacecraft, result, flying)
+    info(f"flexsat design: loop: {flying.loop}")
     verdict = None
     if study.requirements is not None:
         from flexsat.requirements import check_requirements
 
         verdict = check_requirements(study.requirements, design=result)
     if args.json:
-        document = {**result.as_dict(), "stable": not unstable, "unstable_modes": unstable}
+        document = {
+            **result.as_dict(),
+            "stable": not unstable,
+            "unstable_modes": unstable,
+            "loop": flying.as_dict(),
+            "loop_decoupling": [
+                {
+                    "mode": c.mode,
+                    "from": c.source,
+                    "state_feedback": c.state_feedback,
+                    "whole_loop": c.whole_loop,
+                    "eigenvalue": c.eigenvalue,
+                }
+                for c in decoupling
+            ],
+        }
         if digital is not None:
             document = {**document, "digital": digital.as_dict()}
         if observer is not None:
@@ -156,6 +173,13 @@ def run(args: argparse.Namespace) -> int:
         print(result.table())
         if digital is not None:
             print(digital.table())
+        if flying.feedback != "state" or flying.integral or flying.digital:
+            print(f"Table 3 decoupling on the whole loop ({flying.loop}):")
+            for c in decoupling:
+                print(
+                    f"  {c.mode:<6} from {c.source:<8} state feedback {c.state_feedback:.3g}, "
+                    f"whole loop {c.whole_loop:.3g}"
+                )
         if observer is not None:
             print(
                 f"observer-based controller (Kalman filter, star tracker + gyros): max |z| = "

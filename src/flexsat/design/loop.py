@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from flexsat.names import INPUT_NAMES
+from flexsat.names import AXES, INPUT_NAMES
 
 if TYPE_CHECKING:
     import control
@@ -47,14 +47,19 @@ if TYPE_CHECKING:
 __all__ = [
     "FEEDBACK_KINDS",
     "LoopController",
+    "LoopCoupling",
     "closed_loop_matrix",
     "loop_controller",
+    "loop_decoupling",
     "sampled_plant",
     "study_controller",
 ]
 
 FEEDBACK_KINDS: tuple[str, str, str] = ("state", "output", "observer")
 """What the controller feeds back: the full state, the measured outputs, or an estimate."""
+
+_CLUSTER = 1e-6
+"""Eigenvalues this close (relative) to the nearest count as one repeated eigenvalue."""
 
 _WORDS = {
     "state": "state feedback u = K x",
@@ -456,3 +461,81 @@ def study_controller(study: Study, design: Design, *, digital: bool = False) -> 
             raise
         reason = str(exc).removeprefix("[sensors]: ")
         raise ConfigError("sensors", None, reason, str(study.source)) from None
+
+
+@dataclass(frozen=True)
+class LoopCoupling:
+    """A Table 3 pair measured on the whole loop's eigenvector (:func:`loop_decoupling`).
+
+    Attributes
+    ----------
+    mode : str
+        The axis whose mode it is.
+    source : str
+        The coordinate kind it should not move.
+    state_feedback : float
+        On the eigenvector of ``A + B K`` (:attr:`flexsat.design.Coupling.ea`).
+    whole_loop : float
+        On the plant-state part of the whole loop's eigenvector (plant and controller).
+    eigenvalue : complex
+        The whole loop's eigenvalue of that mode (rad/s, or z when digital).
+    """
+
+    mode: str
+    source: str
+    state_feedback: float
+    whole_loop: float
+    eigenvalue: complex
+
+
+def loop_decoupling(
+    spacecraft: Spacecraft, design: Design, controller: LoopController
+) -> tuple[LoopCoupling, ...]:
+    """Table 3's decoupling measured on the eigenvectors of the whole loop, beside the design's.
+
+    Each attitude mode's eigenvector of the loop of plant and controller (its plant-state part
+    ``x``, or ``x_k`` in z) is the one whose eigenvalue is nearest the design's obtained
+    eigenvalue (``e^{lambda T}`` when digital); its coupling is :func:`flexsat.design.coupling`.
+    By separation an observer leaves the attitude eigenvectors' plant part as the state
+    feedback's (continuous); sampling and delay move them a little.
+
+    Parameters
+    ----------
+    spacecraft : Spacecraft
+        The design's model (the plant, and its coordinate kinds).
+    design : Design
+        Its ``modes`` (the attitude eigenvalues obtained) and ``decoupling`` (the pairs).
+    controller : LoopController
+        The controller that flies (:func:`loop_controller`).
+
+    Returns
+    -------
+    tuple of LoopCoupling
+        One per pair of ``design.decoupling``.
+    """
+    from flexsat.design.assign import coupling
+
+    kinds = tuple(spacecraft.coordinate_kinds)
+    a, b = spacecraft.state_matrices()
+    eigenvalues, vectors = np.linalg.eig(controller.closed_loop(a, b))
+    n = a.shape[0]
+    designed = design.assignment.achieved_vectors
+    out = []
+    for pair in design.decoupling:
+        axis = AXES.index(pair.mode)
+        obtained = next(m.obtained for m in design.modes if m.name == pair.mode)
+        target = (
+            obtained
+            if controller.sample_time is None
+            else np.exp(obtained * controller.sample_time)
+        )
+        distance = np.abs(eigenvalues - target)
+        # A repeated eigenvalue (eosat's pitch and yaw) has an eigenspace, of which eig gives
+        # an arbitrary basis: take its vector nearest the design's eigenvector of that axis.
+        cluster = distance <= distance.min() + _CLUSTER * abs(target)
+        basis = vectors[:n, cluster]
+        weights, *_ = np.linalg.lstsq(basis, designed[:n, 2 * axis], rcond=None)
+        whole = coupling(basis @ weights, kinds, pair.mode, pair.source)
+        j = int(np.argmin(distance))
+        out.append(LoopCoupling(pair.mode, pair.source, pair.ea, whole, complex(eigenvalues[j])))
+    return tuple(out)

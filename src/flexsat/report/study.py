@@ -253,7 +253,7 @@ def _manoeuvres(study: Study, found: dict[str, Any]) -> None:
     found["manoeuvres"] = step_manoeuvres(study.spacecraft, found["design"], study.simulation)
 
 
-def _mu_study(study: Study, gain: np.ndarray, options: Any = None) -> Any:
+def _mu_study(study: Study, gain: Any, options: Any = None) -> Any:
     from flexsat.robustness import study as robustness_study
 
     sc = study.spacecraft
@@ -268,11 +268,13 @@ def _mu_study(study: Study, gain: np.ndarray, options: Any = None) -> Any:
 
 
 def _margins(study: Study, found: dict[str, Any]) -> None:
+    from flexsat.design.loop import study_controller
     from flexsat.robustness import loop_margins
 
     sc = study.spacecraft
+    controller = study_controller(study, found["design"])
     found["margins"] = loop_margins(
-        study.config.params, found["design"].gain, study.robustness, name=sc.name, note=sc.note
+        study.config.params, controller, study.robustness, name=sc.name, note=sc.note
     )
 
 
@@ -280,8 +282,11 @@ def _robustness(study: Study, found: dict[str, Any]) -> None:
     if study.robustness is None:
         found["robustness"] = NotComputed("skipped", "the config has no [robustness] section")
         return
+    from flexsat.design.loop import study_controller
+
     try:
-        found["robustness"] = _mu_study(study, found["design"].gain)
+        # the loop that flies: with [sensors] the observer-based controller (continuous)
+        found["robustness"] = _mu_study(study, study_controller(study, found["design"]))
     except InputError as error:
         # The rest of the study stands; the report and the exit code say this part failed.
         found["robustness"] = NotComputed("failed", str(error))
@@ -311,13 +316,14 @@ def _implementation(study: Study, found: dict[str, Any]) -> None:
             observer = observer_controller(sc, design, imp, sensors)
         except InputError as error:
             observer = NotComputed("error", str(error))
+    from flexsat.design.loop import study_controller
+
     margins = loop_margins(
         study.config.params,
-        design,
+        study_controller(study, design, digital=True),
         study.robustness,
         name=sc.name,
         note=sc.note,
-        implementation=imp,
     )
     options = study.simulation
     manoeuvre: Any
