@@ -45,7 +45,17 @@ def build_report(results: StudyResults) -> Report:
     ]
     sections = (
         open_loop_section(results.modal, paper_study=reproduces),
-        design_section(results.design, sc.input_names, paper_study=reproduces),
+        design_section(
+            results.design,
+            sc.input_names,
+            paper_study=reproduces,
+            spacecraft=sc,
+            controllers=tuple(
+                m.controller
+                for m in (results.margins, results.digital_margins)
+                if m is not None and m.controller is not None
+            ),
+        ),
         decoupling_section(results.comparison, paper_study=reproduces),
         comparison_section(results.comparison, paper_study=reproduces),
         simulation_section(

@@ -19,6 +19,8 @@ from flexsat.report.sections._common import (
 
 if TYPE_CHECKING:
     from flexsat.design import Design, ModeResult
+    from flexsat.design.loop import LoopController
+    from flexsat.spacecraft import Spacecraft
 
 __all__ = ["design_section", "figure_4"]
 
@@ -143,7 +145,151 @@ def _unachieved(design: Design, *, paper_study: bool = False) -> str:
     )
 
 
-def _own_design_section(design: Design, input_names: Sequence[str]) -> Section:
+def _pair_rows(eigenvalues: Any) -> list[tuple[Any, ...]]:
+    """One row per conjugate pair or real eigenvalue: the eigenvalue, damping, |lambda|."""
+    import numpy as np
+
+    rows = []
+    for z in sorted(
+        (complex(z) for z in np.asarray(eigenvalues) if z.imag >= 0), key=lambda z: abs(z)
+    ):
+        size = abs(z)
+        rows.append((z, -z.real / size if size else 1.0, size))
+    return rows
+
+
+_EIGEN = (
+    Column("eigenvalue (rad/s)", "eigenvalue"),
+    Column("damping ratio", zero_below=DAMPING_NOISE),
+    Column("|λ| (rad/s)"),
+)
+
+
+def _output_items(design: Design) -> tuple[list[str], list[Table]]:
+    """Static output feedback: which eigenvalues were assigned, where the others went, K_y."""
+    assigned = Table(
+        key="output-feedback-assigned",
+        caption="Static output feedback u = K_y y: the eigenvalues assigned, requested and "
+        "obtained",
+        columns=(
+            Column("requested (rad/s)", "eigenvalue"),
+            Column("obtained (rad/s)", "eigenvalue"),
+            Column("relative error"),
+        ),
+        rows=tuple(design.assigned()),
+    )
+    others = Table(
+        key="output-feedback-others",
+        caption="Where the other eigenvalues went (not assigned: the panel modes under K_y)",
+        columns=_EIGEN,
+        rows=tuple(_pair_rows(design.assignment.other_eigenvalues)),
+    )
+    gain = Table(
+        key="output-gain",
+        caption="The gain K_y of u = K_y y (N m per rad of the star tracker angles, N m per "
+        "rad/s of the gyro rates)",
+        columns=(Column("torque", "text"), *(Column(n) for n in design.output_names)),
+        rows=tuple(
+            (name, *row.tolist())
+            for name, row in zip(("Tx", "Ty", "Tz"), design.output_gain, strict=True)
+        ),
+    )
+    text = [
+        "Feedback: static output feedback on what the sensors measure (star tracker angles, "
+        f"gyro rates), u = K_y y. The {len(design.assigned())} eigenvalues of the three "
+        "attitude pairs are assigned with their eigenvectors (p = 6 outputs); the panel modes "
+        "are neither assigned nor kept and go where K_y puts them (below). The gain on the "
+        "state above is K_y C."
+    ]
+    return text, [assigned, others, gain]
+
+
+def _observer_items(controller: LoopController) -> tuple[list[str], list[Table]]:
+    """The observer-based controller: what it is, the filter's eigenvalues."""
+    digital = controller.digital
+    where = (
+        f"Phi - L C in z (T = {controller.sample_time:g} s), shown as s = ln z / T"
+        if digital
+        else "A - L C"
+    )
+    values = controller.observer_eigenvalues
+    if digital:
+        import numpy as np
+
+        values = np.log(values[values != 0]) / controller.sample_time
+    table = Table(
+        key="observer-eigenvalues-digital" if digital else "observer-eigenvalues",
+        caption=f"The Kalman filter's eigenvalues ({where})",
+        columns=_EIGEN,
+        rows=tuple(_pair_rows(values)),
+    )
+    text = [
+        f"Controller that flies: {controller.loop}. The state-feedback gain above acts on a "
+        "steady-state Kalman filter's estimate of the state from the star tracker's angles and "
+        "the gyros' rates (their noise in section Implementation). By separation the loop's "
+        "eigenvalues are the state-feedback loop's (the attitude modes where requested, the "
+        f"panel modes kept) and the filter's ({where}, below); the mu-analysis, the margins and "
+        "the campaigns are of this whole loop."
+    ]
+    return text, [table]
+
+
+def _loop_items(
+    design: Design, spacecraft: Spacecraft | None, controllers: Sequence[LoopController]
+) -> tuple[list[str], list[Table | Figure]]:
+    """What the loop that flies adds to the design: output feedback, the observer, the
+    integrators, and Table 3 measured on the whole loop."""
+    from flexsat.design.loop import loop_decoupling
+
+    text: list[str] = []
+    items: list[Table | Figure] = []
+    if design.output_gain is not None:
+        more_text, more = _output_items(design)
+        text += more_text
+        items += more
+    observers = [c for c in controllers if c.feedback == "observer"]
+    for controller in observers:
+        more_text, more = _observer_items(controller)
+        text += more_text if controller is observers[0] else []
+        items += more
+    if design.integral_gain is not None:
+        text.append(
+            "Integral action: three attitude-error integrators z' = q_a - r (u += K_i z), "
+            "their eigenvalues assigned with the others; the digital controller integrates "
+            "z_{k+1} = z_k + T (q_a,k - r_k)."
+        )
+    dynamic = [c for c in controllers if c.feedback != "state" or c.integral or c.digital]
+    if spacecraft is not None and dynamic and design.decoupling:
+        couplings = [loop_decoupling(spacecraft, design, c) for c in dynamic]
+        columns = [Column("mode", "text"), Column("decoupled from", "text"),
+                   Column("state feedback A + B K")]  # fmt: skip
+        columns += [
+            Column(f"whole loop, {'digital' if c.digital else 'continuous'}") for c in dynamic
+        ]
+        rows = tuple(
+            (first.mode, first.source, first.state_feedback, *(c[i].whole_loop for c in couplings))
+            for i, first in enumerate(couplings[0])
+        )
+        items.append(
+            Table(
+                key="loop-decoupling",
+                caption="Table 3's decoupling measured on the whole loop's eigenvectors (plant "
+                "states part) beside the state feedback's",
+                columns=tuple(columns),
+                rows=rows,
+                note="max |v[from]| / |v[mode]| on the attitude mode's eigenvector; a repeated "
+                "eigenvalue's eigenspace gives its vector nearest the design's.",
+            )
+        )
+    return text, items
+
+
+def _own_design_section(
+    design: Design,
+    input_names: Sequence[str],
+    spacecraft: Spacecraft | None = None,
+    controllers: Sequence[LoopController] = (),
+) -> Section:
     """The design of a spacecraft that does not reproduce the paper: nothing of the paper."""
     rules = design.options.decoupling
     rule_table = Table(
@@ -194,22 +340,29 @@ def _own_design_section(design: Design, input_names: Sequence[str]) -> Section:
     explanation.append(
         unachieved or "Every specified eigenvector entry was obtained exactly (none fitted)."
     )
+    loop_text, loop_items = _loop_items(design, spacecraft, controllers)
     return Section(
         key="design",
         title="Eigenstructure-assignment design",
-        explanation=tuple(explanation),
+        explanation=(*explanation, *loop_text),
         items=(
             rule_table,
             eigenvalues,
             *(() if fitted is None else (fitted,)),
             gain,
+            *loop_items,
             figure_4(design, paper_study=False),
         ),
     )
 
 
 def design_section(
-    design: Design, input_names: Sequence[str], *, paper_study: bool = False
+    design: Design,
+    input_names: Sequence[str],
+    *,
+    paper_study: bool = False,
+    spacecraft: Spacecraft | None = None,
+    controllers: Sequence[LoopController] = (),
 ) -> Section:
     """The EA design: decoupling rules, eigenvalues requested and obtained, the gain, its map.
 
@@ -224,13 +377,20 @@ def design_section(
         True when the config reproduces the paper: the rules beside Table 3, the eigenvalues
         beside Table 4 and the map as Figure 4. False: the design alone, with the entries
         fitted and not forced listed.
+    spacecraft : Spacecraft, optional
+        The design's model, for Table 3 measured on the whole loop.
+    controllers : sequence of LoopController, optional
+        The controllers that fly (continuous, digital;
+        :func:`flexsat.design.loop.study_controller`): the observer's eigenvalues, and Table 3
+        on each whole loop when it is not plain state feedback. Output feedback is shown from
+        ``design`` itself.
 
     Returns
     -------
     Section
     """
     if not paper_study:
-        return _own_design_section(design, input_names)
+        return _own_design_section(design, input_names, spacecraft, controllers)
     rules = design.options.decoupling
     method = design.options.method
     unachieved = _unachieved(design, paper_study=True)
@@ -296,9 +456,10 @@ def design_section(
     ]
     if unachieved:
         explanation.append(unachieved)
+    loop_text, loop_items = _loop_items(design, spacecraft, controllers)
     return Section(
         key="design",
         title="Eigenstructure-assignment design",
-        explanation=tuple(explanation),
-        items=(table_3, table_4, gain, figure_4(design, paper_study=True)),
+        explanation=(*explanation, *loop_text),
+        items=(table_3, table_4, gain, *loop_items, figure_4(design, paper_study=True)),
     )

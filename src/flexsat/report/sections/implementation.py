@@ -115,7 +115,9 @@ def _margin_rows(continuous: LoopMargins, digital: LoopMargins) -> list[tuple[An
                 (d.name, "gain margin, upper (dB)", c.gain_margin_upper_db, d.gain_margin_upper_db),
                 (d.name, "gain margin, lower (dB)", c.gain_margin_lower_db, d.gain_margin_lower_db),
             ]
-    for location, label in (("input", "wheel torques"), ("output", "states")):
+    ctrl = digital.controller
+    outputs = "states" if ctrl is None or ctrl.feedback == "state" else "measured outputs"
+    for location, label in (("input", "wheel torques"), ("output", outputs)):
         c, d = cont.disk[location], dig.disk[location]
         if not (c.stable and d.stable):
             continue
@@ -258,7 +260,8 @@ def implementation_section(
             "(the others closed) and at the plant input and output for the disk margins, "
             "beside the continuous loop's (section Margins). The delay margin is phase margin "
             "/ crossover frequency, an added continuous delay on top of the configured one; "
-            "in whole samples, the most z^-1 factors the loop tolerates."
+            "in whole samples, the most z^-1 factors the loop tolerates. "
+            f"Sampled loop: {margins.loop}. Continuous loop: {continuous.loop}."
         )
         if not margins.any_stable:
             explanation.append(f"The sampled loop has no margins: {margins.margins.reason}.")

@@ -64,6 +64,7 @@ def _section(margins: LoopMargins, key: str = "margins", what: str = "EA design"
         "changes: alpha is the size of the disk of factors tolerated, loop-at-a-time in one "
         "channel or multiloop in every channel at once (by mu), at the plant input (the "
         "torques) and at its output (the states).",
+        f"Loop analysed: {margins.loop}.",
     )
     m = margins.margins
     if not margins.any_stable:

@@ -93,6 +93,7 @@ def robustness_section(
             title="Robustness: mu-analysis",
             explanation=(*explanation, why),
         )
+    explanation.append(f"Loop analysed: {robustness.loop} (the comparison designs: u = K x).")
     claim = paper.ROBUST_STABILITY
     rs = robustness.robust_stability
     rows = [
