@@ -39,6 +39,7 @@ def test_json_summary_agrees_with_the_dataset(finished, capsys) -> None:
     folder, document = finished
     table = read_dataset(folder)
     met = table.column("requirements_met").to_numpy()
+    assert document["loop"] == "state feedback u = K x, continuous"  # minisat: no [sensors]
     assert document["samples"] == table.num_rows == 3000
     assert document["failure"]["failures"] == int((~met).sum())
     assert (

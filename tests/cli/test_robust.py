@@ -115,6 +115,9 @@ def _values(options, delta):
 
 def test_robust_json_reports_the_certified_margin_and_flags_it(robust):
     rs = robust["out"]["robust_stability"]
+    # which loop: minisat has no [sensors], so the state feedback's
+    assert robust["out"]["loop"] == "state feedback u = K x, continuous"
+    assert "loop: state feedback u = K x, continuous" in robust["err"]
     lower, upper = rs["margin_bounds"]
     assert 0 < lower <= upper and (upper - lower) / upper < 0.01
     assert rs["margin_gap"] == pytest.approx((upper - lower) / upper)

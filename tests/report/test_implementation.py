@@ -19,6 +19,7 @@ import pytest
 from flexsat import sim
 from flexsat import study as studies
 from flexsat.design import design
+from flexsat.design.loop import study_controller
 from flexsat.report.document import Figure, Report, Table
 from flexsat.report.markdown import render_markdown
 from flexsat.report.results import ImplementationResults, SimulationResults
@@ -36,7 +37,9 @@ def eosat():
     sc = loaded.spacecraft
     found = {"design": design(sc, loaded.design)}
     _implementation(loaded, found)
-    continuous = loop_margins(loaded.config.params, found["design"], loaded.robustness)
+    # the loop that flies, continuous: the observer-based controller ([sensors])
+    controller = study_controller(loaded, found["design"])
+    continuous = loop_margins(loaded.config.params, controller, loaded.robustness)
     options = loaded.simulation
     run = sim.simulate(sc, found["design"], reference=options.manoeuvre(sc), **options.integration)
     # the continuous manoeuvre of the configured axis, as the study's step manoeuvres hold it
@@ -126,8 +129,12 @@ def test_margins_beside_the_continuous_ones(eosat):
     ):
         assert by[(c.name, "phase margin (deg)")] == (c.phase_margin_deg, d.phase_margin_deg)
         assert by[(c.name, "delay margin (s)")] == (c.delay_margin_s, d.delay_margin_s)
-        # the sampled loop loses phase (ZOH and 20 ms): 2 to 4 degrees at 0.6-0.7 rad/s
-        assert 2.0 < c.phase_margin_deg - d.phase_margin_deg < 4.0
+        # the sampled observer loop loses phase (ZOH and 20 ms): 0.3 to 1 degree at the
+        # 0.17-0.3 rad/s crossovers of the observer loop
+        assert 0.3 < c.phase_margin_deg - d.phase_margin_deg < 1.0
+    text = " ".join(eosat["section"].explanation)
+    assert "Sampled loop: observer-based (steady-state Kalman filter)" in text
+    assert "Continuous loop: observer-based" in text
     assert by[("wheel torques", "disk margin alpha, multiloop")][1] == pytest.approx(
         results.margins.margins.disk["input"].multiloop.alpha
     )

@@ -28,8 +28,7 @@ import pytest
 
 from flexsat import study as studies
 from flexsat.design import design
-from flexsat.design.digital import ImplementationOptions
-from flexsat.errors import InputError
+from flexsat.design.digital import ImplementationOptions, digital_loop
 from flexsat.robust import margins
 from flexsat.robustness import digital_plant, loop_margins
 from flexsat.spacecraft import build, perturb
@@ -250,14 +249,20 @@ def test_a_random_small_loop_matches_python_control():
         assert wpc > 0
 
 
-def test_integral_action_is_refused():
+def test_integral_action_is_the_loop_with_the_discrete_integrators():
     loaded = studies.load(EOSAT, overrides={"design": {"integral": True}})
     found = design(loaded.spacecraft, loaded.design)
     assert found.integral_gain is not None
-    with pytest.raises(InputError, match="integral action"):
-        loop_margins(
-            loaded.config.params, found, implementation=ImplementationOptions(0.1, delay=0.02)
-        )
+    imp = ImplementationOptions(0.1, delay=0.02)
+    result = loop_margins(loaded.config.params, found, implementation=imp)
+    assert result.stable and "attitude-error integrators" in result.loop
+    assert result.controller.integral and result.controller.a.shape == (3, 3)
+    # the margins' closed loop is the digital loop with the integrators
+    expected = digital_loop(loaded.spacecraft, found, imp).eigenvalues
+    poles = np.asarray(result.margins.closed_loop_poles)
+    assert poles.size == expected.size == 18 + 3 + 3
+    gaps = np.abs(poles[:, None] - expected[None, :]).min(axis=1)
+    assert gaps.max() <= 1e-9
 
 
 def test_flexsat_margins_json_has_the_digital_loop():
@@ -286,5 +291,8 @@ def test_flexsat_margins_json_has_the_digital_loop():
         d["phase_margin_deg"] < c["phase_margin_deg"]
         for d, c in zip(channels, continuous, strict=True)
     )
-    assert digital["input"]["disk"]["multiloop"]["alpha"] > 1
-    assert "sampled" in digital["loop"]
+    # the loop that flies: eosat's [sensors] make it the observer-based controller's
+    assert digital["input"]["disk"]["multiloop"]["alpha"] > 0.5
+    assert "observer-based" in digital["loop"] and "digital" in digital["loop"]
+    assert "observer-based" in document["loop"] and "continuous" in document["loop"]
+    assert len(document["observer_eigenvalues"]) == 18

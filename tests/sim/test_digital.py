@@ -405,19 +405,30 @@ def test_the_digital_step_reaches_its_reference():
     np.testing.assert_allclose(plain.states[:3, -1], plain.steady_state[:3], atol=1e-5)
 
 
-def test_a_design_with_integral_action_is_refused(eosat):
-    import dataclasses
+def test_discrete_integrators_hold_the_reference_under_a_constant_disturbance(observer_config):
+    from flexsat.design.observer import observer_controller
+    from flexsat.sim.closed_loop import Disturbance
 
-    sc, _ = eosat
-    options = study.load(EOSAT).design
-    integral = design(sc, dataclasses.replace(options, integral=True))
-    implementation = ImplementationOptions(0.1)
-    for call in (
-        lambda: simulate_digital(sc, integral, implementation, t_final=1, reference=[0.1, 0, 0]),
-        lambda: digital_loop(sc, integral, implementation),
-    ):
-        with pytest.raises(InputError, match="integral action"):
-            call()
+    loaded = study.load(observer_config, overrides={"design": {"integral": True}})
+    sc, imp = loaded.spacecraft, loaded.implementation
+    integral = design(sc, loaded.design)
+    plain = design(sc, study.load(observer_config).design)
+    disturbance = Disturbance(constant=np.array([1e-3, -5e-4, 2e-4]))
+    kwargs = {"t_final": 600.0, "reference": [0.1, 0.0, 0.0], "nonlinear": False,
+              "saturation": False, "disturbance": disturbance}  # fmt: skip
+    without = simulate_digital(sc, plain, imp, **kwargs)
+    assert np.max(np.abs(without.states[:3, -1] - [0.1, 0.0, 0.0])) > 1e-5
+    run = simulate_digital(sc, integral, imp, **kwargs)
+    assert run.stable and run.closed_loop_eigenvalues.size == 14 + 3 + 3
+    np.testing.assert_array_equal(run.integral_gain, integral.integral_gain)
+    assert np.max(np.abs(run.states[:3, -1] - [0.1, 0.0, 0.0])) < 1e-9
+    # through the observer, on the star tracker's angles: within the sensor noise (5 arcsec)
+    observer = observer_controller(sc, integral, imp, loaded.sensors)
+    flown = simulate_digital(sc, integral, imp, observer=observer, **kwargs)
+    assert flown.stable and observer.eigenvalues.size == 2 * 14 + 3 + 3
+    assert np.max(np.abs(flown.states[:3, -1] - [0.1, 0.0, 0.0])) < 1e-4
+    with pytest.raises(InputError, match="disagree on integral action"):
+        simulate_digital(sc, plain, imp, observer=observer, **kwargs)
 
 
 def test_a_digital_slew_converges_to_the_continuous_one(eosat):

@@ -242,7 +242,11 @@ def histogram_plot(
     for plot, (name, column) in zip(axes, values.items(), strict=False):
         column = np.asarray(column, dtype=float)
         finite = column[np.isfinite(column)]
-        plot.hist(finite, bins=bins, color="tab:blue", alpha=0.85)
+        # A metric equal in every sample but for rounding (e.g. a controller mode no sample
+        # moves) spans too little for the bins: one bin then.
+        spread = np.ptp(finite) if finite.size else 0.0
+        tiny = spread <= 1e-12 * max(float(np.max(np.abs(finite), initial=0.0)), 1e-300)
+        plot.hist(finite, bins=1 if tiny else bins, color="tab:blue", alpha=0.85)
         dropped = column.size - finite.size
         plot.set_title(name if not dropped else f"{name} ({dropped} not finite)", fontsize=9)
         plot.set_ylabel("samples")

@@ -199,7 +199,20 @@ class LoopController:
         return closed_loop_matrix(phi, gamma, c, self)
 
     def eigenvalues(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Every closed-loop eigenvalue (rad/s; in z when digital) of :meth:`closed_loop`."""
+        """Every closed-loop eigenvalue of :meth:`closed_loop`.
+
+        Parameters
+        ----------
+        a : ndarray, shape (..., n, n)
+            Continuous state matrices, 1/s.
+        b : ndarray, shape (..., n, 3)
+            Input matrices.
+
+        Returns
+        -------
+        ndarray of complex
+            rad/s; in z when digital.
+        """
         return np.linalg.eigvals(self.closed_loop(a, b))
 
     def as_dict(self) -> dict[str, Any]:

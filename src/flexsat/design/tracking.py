@@ -37,7 +37,6 @@ __all__ = [
     "INTEGRATOR_NAMES",
     "Feedforward",
     "augmented_plant",
-    "reject_integral_action",
     "require_static_gain",
     "tracking_feedforward",
 ]
@@ -188,33 +187,8 @@ def augmented_plant(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return a_aug, b_aug
 
 
-def reject_integral_action(design: object, what: str) -> None:
-    """Refuse a design with integral action where only its static state gain would be used.
-
-    Parameters
-    ----------
-    design : Design or array_like
-        A design (its ``integral_gain``) or a bare gain (always accepted).
-    what : str
-        The function that would leave the integrators out (for the message).
-
-    Raises
-    ------
-    flexsat.InputError
-        When the design has an integral gain.
-    """
-    from flexsat.errors import InputError
-
-    if getattr(design, "integral_gain", None) is not None:
-        raise InputError(
-            f"{what}: the design has integral action ([design] integral = true); the sampled "
-            "controller has no error integrators yet and would leave them out (use a design "
-            "without integral action, or the continuous-time simulate)"
-        )
-
-
 def require_static_gain(options: object, what: str, source: object = None) -> None:
-    """Refuse ``[design] integral = true`` where only the static state gain is analysed yet.
+    """Refuse ``[design] integral = true`` where only static state gains are compared.
 
     Parameters
     ----------
@@ -236,7 +210,9 @@ def require_static_gain(options: object, what: str, source: object = None) -> No
         raise ConfigError(
             "design.integral",
             True,
-            f"{what} analyses the state-feedback loop only and would leave the integrators "
-            "out: not supported yet (use flexsat design / simulate, or integral = false)",
+            f"{what} compares static state gains (EA, YT, LQR on the plant without "
+            "integrators) and would leave the EA design's integrators out: not supported (use "
+            "flexsat design / simulate / margins / robust / campaign, which analyse the loop "
+            "with the integrators, or integral = false)",
             None if source is None else str(source),
         )

@@ -123,7 +123,7 @@ def _design(study: Study, found: dict[str, Any]) -> None:
     from flexsat.design import design
     from flexsat.design.tracking import require_static_gain
 
-    require_static_gain(study.design, "flexsat run (comparison, mu-analysis)", study.source)
+    require_static_gain(study.design, "flexsat run (its design comparison)", study.source)
     found["design"] = design(study.spacecraft, study.design)
 
 

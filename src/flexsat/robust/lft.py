@@ -26,6 +26,7 @@ __all__ = [
     "RealParameter",
     "SecondOrderLFT",
     "closed_loop_matrix",
+    "dynamic_lower_lft",
     "lower_lft",
     "second_order_lft",
     "static_lower_lft",

@@ -16,6 +16,7 @@ import numpy as np
 
 from flexsat.design.digital import DigitalLoop, ImplementationOptions, digital_loop
 from flexsat.design.observer import ObserverController, SensorOptions
+from flexsat.errors import InputError
 from flexsat.sim.closed_loop import MOMENTUM_FADE, Disturbance
 from flexsat.sim.references import Reference, as_reference
 from flexsat.sim.sampled import solve_sampled
@@ -38,11 +39,46 @@ DIGITAL_ATOL = 1e-6
 __all__ = [
     "DIGITAL_ATOL",
     "DIGITAL_RTOL",
+    "Integrators",
     "digital_controller",
     "measurement_noise",
     "observer_law",
     "simulate_digital",
 ]
+
+
+class Integrators:
+    """The flight software's attitude-error integrators, ``z_{k+1} = z_k + T (q_k - r_k)``.
+
+    Kept per sample, restarting at ``k = 0`` (a function of the samples seen, as
+    :func:`flexsat.sim.sampled.solve_sampled`'s sweeps need); forward Euler of the continuous
+    design's ``z' = q_a - r`` (:func:`flexsat.design.loop.loop_controller` analyses the same).
+
+    Parameters
+    ----------
+    gain : ndarray, shape (3, 3)
+        K_i, N m per rad s.
+    sample_time : float
+        T, s.
+    reference : ndarray, shape (3,) or (n_samples, 3)
+        The reference angles r, rad, constant or per sample.
+    n_samples : int
+        Samples of the run.
+    """
+
+    def __init__(
+        self, gain: np.ndarray, sample_time: float, reference: np.ndarray, n_samples: int
+    ) -> None:
+        self.gain = np.asarray(gain, dtype=float)
+        self.sample_time = float(sample_time)
+        self.reference = np.asarray(reference, dtype=float)
+        self.state = np.zeros((n_samples + 1, 3))
+
+    def command(self, k: int, angles: np.ndarray) -> np.ndarray:
+        """``K_i z_k`` (N m), and ``z_{k+1}`` from the measured angles (rad) of sample k."""
+        r = self.reference if self.reference.ndim == 1 else self.reference[k]
+        self.state[k + 1] = self.state[k] + self.sample_time * (angles - r)
+        return self.gain @ self.state[k]
 
 
 def measurement_noise(
@@ -84,10 +120,12 @@ def digital_controller(
     wheels: WheelArray | None = None,
     saturation: bool = False,
     feedforward: np.ndarray | None = None,
+    integrators: Integrators | None = None,
 ):
     """The flight software's law as ``u_k = controller(k, t_k, X_k)`` for ``solve_sampled``.
 
-    ``u_k = u_ff + K (x_k + v_k - x_ref)``, then the wheels' allocation, limits and quantum.
+    ``u_k = u_ff + K (x_k + v_k - x_ref) (+ K_i z_k)``, then the wheels' allocation, limits and
+    quantum.
 
     Parameters
     ----------
@@ -111,6 +149,8 @@ def digital_controller(
     feedforward : ndarray, shape (3,) or (K, 3), optional
         ``u_ff``, N m: the torque that holds ``x_ref`` (:mod:`flexsat.design.tracking`), or
         that follows it, per sample.
+    integrators : Integrators, optional
+        Integral action on the measured attitude angles.
 
     Returns
     -------
@@ -119,6 +159,10 @@ def digital_controller(
         its arguments only.
     """
     n = gain.shape[1]
+
+    def integral(k: int, x: np.ndarray) -> np.ndarray | float:
+        return 0.0 if integrators is None else integrators.command(k, x[:3])
+
     offset = np.asarray(x_ref, dtype=float) @ gain.T
     if feedforward is not None:
         offset = offset - np.asarray(feedforward, dtype=float)
@@ -128,7 +172,8 @@ def digital_controller(
 
         def wheel_control(k: int, t: float, state: np.ndarray) -> np.ndarray:
             x = state[:n] if noise is None else state[:n] + noise[k]
-            return to_wheels(gain @ x - (offset if offsets is None else offsets[k]), state)
+            u = gain @ x - (offset if offsets is None else offsets[k]) + integral(k, x)
+            return to_wheels(u, state)
 
         return wheel_control
 
@@ -140,7 +185,7 @@ def digital_controller(
 
     def control(k: int, t: float, state: np.ndarray) -> np.ndarray:
         x = state[:n] if noise is None else state[:n] + noise[k]
-        u = gain @ x - (offset if offsets is None else offsets[k])
+        u = gain @ x - (offset if offsets is None else offsets[k]) + integral(k, x)
         if max_torque is not None:
             u = np.minimum(np.maximum(u, low), high)
             h = state[n : n + 3]
@@ -193,6 +238,7 @@ def observer_law(
     wheels: WheelArray | None = None,
     saturation: bool = False,
     feedforward: np.ndarray | None = None,
+    integrators: Integrators | None = None,
 ):
     """The observer-based law as ``u_k = controller(k, t_k, X_k)`` for ``solve_sampled``.
 
@@ -227,6 +273,8 @@ def observer_law(
         With ``wheels``: apply its torque and momentum limits.
     feedforward : ndarray, shape (3,) or (n_samples, 3), optional
         ``u_ff``, N m: the torque that holds (or follows) ``x_ref``.
+    integrators : Integrators, optional
+        Integral action on the star tracker's angles (``u_k += K_i z_k``).
 
     Returns
     -------
@@ -252,14 +300,16 @@ def observer_law(
 
     def control(k: int, t: float, state: np.ndarray) -> np.ndarray:
         x_hat = estimate[k]
+        y = c @ state[:n] + noise[k]
         raw = k_gain @ x_hat + (offset if offsets is None else offsets[k])
+        if integrators is not None:
+            raw = raw + integrators.command(k, y[:3])
         # The limits act on the command as in the state-feedback law (momentum from X).
         if to_wheels is None:
             u = held = limit(k, t, np.concatenate([raw, state[n : n + 3]]))
         else:
             held = to_wheels(raw, state)
             u = wheels.mounting @ held
-        y = c @ state[:n] + noise[k]
         estimate[k + 1] = (
             observer.phi @ x_hat + observer.gamma0 @ u + observer.gamma1 @ previous[k]
             + l_gain @ (y - c @ x_hat)
@@ -304,8 +354,9 @@ def simulate_digital(
     ----------
     spacecraft : Spacecraft
     gain : ndarray, shape (3, 2 nq), or a design with ``.gain``
-        K of ``u_k = u_ff + K (x_k - x_ref)``. A design with integral action is refused (the
-        sampled law has no error integrators yet).
+        K of ``u_k = u_ff + K (x_k - x_ref)``; a design with integral action adds
+        ``K_i z_k``, the integrators ``z_{k+1} = z_k + T (q_k - r_k)`` of the measured attitude
+        error (:class:`Integrators`; with ``observer``, of the star tracker's angles).
     implementation : ImplementationOptions
         Sample time, delay, torque quantum, sensor noise and its seed.
     t_final : float
@@ -360,11 +411,14 @@ def simulate_digital(
     """
     sc = spacecraft
     n = 2 * sc.n_coordinates
-    from flexsat.design.tracking import reject_integral_action
-
-    reject_integral_action(gain, "simulate_digital")
     loop: DigitalLoop = digital_loop(sc, gain, implementation)
     k = check_gain(gain, n)
+    k_i = getattr(gain, "integral_gain", None)
+    if observer is not None and (observer.integral_gain is None) != (k_i is None):
+        raise InputError(
+            "simulate_digital: the observer-based controller and the design disagree on "
+            "integral action (make the observer from the same design)"
+        )
     if not (np.isfinite(t_final) and t_final > 0):
         raise SimulationError(f"t_final = {t_final!r}: must be positive and finite, s")
     period = implementation.sample_time
@@ -428,6 +482,9 @@ def simulate_digital(
     if saturation and sc.wheels is not None and array is None:
         max_torque = np.asarray(sc.wheels.max_torque, dtype=float)
         max_momentum = np.asarray(sc.wheels.max_momentum, dtype=float)
+    integrators = (
+        None if k_i is None else Integrators(k_i, period, np.asarray(x_ref)[..., :3], n_samples)
+    )
     if observer is not None:
         controller = observer_law(
             observer,
@@ -441,6 +498,7 @@ def simulate_digital(
             wheels=array,
             saturation=saturation,
             feedforward=u_ff,
+            integrators=integrators,
         )
     else:
         controller = digital_controller(
@@ -455,6 +513,7 @@ def simulate_digital(
             wheels=array,
             saturation=saturation,
             feedforward=u_ff,
+            integrators=integrators,
         )
     arrays = sc.arrays
     rate = float(np.asarray(arrays.rate))
@@ -550,10 +609,14 @@ def simulate_digital(
     )
     d = np.zeros(3) if disturbance is None else np.asarray(disturbance.constant)
     a_cl = a + b @ k
-    try:
-        x_ss = np.linalg.solve(a_cl, b @ (k @ x_final) - b @ u_final - b @ d)
-    except np.linalg.LinAlgError:
-        x_ss = np.full(n, np.nan)
+    if k_i is not None:
+        # the integrators hold the reference exactly, whatever the constant disturbance
+        x_ss = np.asarray(x_final, dtype=float)
+    else:
+        try:
+            x_ss = np.linalg.solve(a_cl, b @ (k @ x_final) - b @ u_final - b @ d)
+        except np.linalg.LinAlgError:
+            x_ss = np.full(n, np.nan)
     bend, twist = _panel_maps(sc)
     q = states[: sc.n_coordinates]
     response.reference = ref
@@ -563,7 +626,7 @@ def simulate_digital(
         else target.evaluate(sol.t)[0].T
     )
     response.feedforward = bool(feedforward)
-    response.integral_gain = None
+    response.integral_gain = k_i
     response.gain = k
     response.nonlinear = nonlinear
     response.saturation = saturation and sc.wheels is not None
