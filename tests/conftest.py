@@ -69,3 +69,26 @@ def observer_config(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("observer") / "observer.toml"
     path.write_text(observer_config_text())
     return path
+
+
+@pytest.fixture(scope="session")
+def sampled_plant():
+    """``(a, b, c, period, delay) -> control.StateSpace``: the plant sampled with its delay,
+    built from python-control's ``c2d`` (two zero-order holds, over ``period - delay`` and over
+    ``delay``, composed), independently of :func:`flexsat.sim.sampled.delayed_zoh`: state
+    ``[x_k, u_{k-1}]``, outputs ``C x_k``, ``dt = period``."""
+    import control
+    import numpy as np
+
+    def build(a, b, c, period, delay):
+        n, m = b.shape
+        whole = control.ss(a, b, np.eye(n), np.zeros((n, m)))
+        late = control.c2d(whole, period - delay, "zoh")
+        early = control.c2d(whole, delay, "zoh")
+        phi, gamma0, gamma1 = late.A @ early.A, late.B, late.A @ early.B
+        return control.ss(
+            np.block([[phi, gamma1], [np.zeros((m, n + m))]]), np.vstack([gamma0, np.eye(m)]),
+            np.hstack([c, np.zeros((c.shape[0], m))]), 0, period,
+        )  # fmt: skip
+
+    return build

@@ -2,11 +2,11 @@
 
 Cross-checks: each loop's closed-loop eigenvalues against the poles of python-control's
 ``feedback`` of the plant and the controller as ``StateSpace`` objects (the digital plant
-rebuilt from two ``c2d`` zero-order holds, over ``T - delay`` and over ``delay``); separation
-(state-feedback loop and filter); the continuous Kalman gain against scipy's Riccati solver;
-the discrete integrators' eigenvalues beside ``e^{lambda T}``; Table 3 on the whole loop.
-The config is the small observer case of ``tests/conftest.py`` (paper.toml with damped panels,
-star tracker and gyros, 10 Hz with 20 ms delay).
+rebuilt from python-control's ``c2d``: the ``sampled_plant`` fixture of tests/conftest.py);
+separation (state-feedback loop and filter); the continuous Kalman gain against scipy's
+Riccati solver; the discrete integrators' eigenvalues beside ``e^{lambda T}``; Table 3 on the
+whole loop. The config is the small observer case of ``tests/conftest.py`` (paper.toml with
+damped panels, star tracker and gyros, 10 Hz with 20 ms delay).
 """
 
 from __future__ import annotations
@@ -31,19 +31,6 @@ def _match(ours: np.ndarray, theirs: np.ndarray) -> float:
     return float(max(d.min(axis=1).max(), d.min(axis=0).max()))
 
 
-def _sampled_plant(a, b, c, period, delay) -> control.StateSpace:
-    """[x_k, u_{k-1}] from python-control's c2d, outputs C x_k."""
-    n, m = b.shape
-    whole = control.ss(a, b, np.eye(n), np.zeros((n, m)))
-    late = control.c2d(whole, period - delay, "zoh")
-    early = control.c2d(whole, delay, "zoh")
-    phi, gamma0, gamma1 = late.A @ early.A, late.B, late.A @ early.B
-    return control.ss(
-        np.block([[phi, gamma1], [np.zeros((m, n + m))]]), np.vstack([gamma0, np.eye(m)]),
-        np.hstack([c, np.zeros((c.shape[0], m))]), 0, period,
-    )  # fmt: skip
-
-
 @pytest.fixture(scope="module")
 def cases(observer_config):
     loaded = study.load(observer_config)
@@ -57,7 +44,7 @@ def cases(observer_config):
 @pytest.mark.parametrize("integral", [False, True])
 @pytest.mark.parametrize("digital", [False, True])
 @pytest.mark.parametrize("observer", [False, True])
-def test_every_loop_is_python_controls_feedback(cases, integral, digital, observer):
+def test_every_loop_is_python_controls_feedback(cases, sampled_plant, integral, digital, observer):
     loaded, result = cases[integral]
     sc = loaded.spacecraft
     ctrl = loop_controller(
@@ -73,7 +60,7 @@ def test_every_loop_is_python_controls_feedback(cases, integral, digital, observ
     np.testing.assert_array_equal(ctrl.measurement, c)
     if digital:
         imp = loaded.implementation
-        plant = _sampled_plant(a, b, c, imp.sample_time, imp.delay)
+        plant = sampled_plant(a, b, c, imp.sample_time, imp.delay)
     else:
         plant = control.ss(a, b, c, 0)
     law = ctrl.system()

@@ -31,20 +31,8 @@ from flexsat.spacecraft import build, perturb
 EOSAT = study.bundled_example("eosat.toml")
 
 
-def _sampled(a, b, c, period, delay) -> control.StateSpace:
-    n, m = b.shape
-    whole = control.ss(a, b, np.eye(n), np.zeros((n, m)))
-    late = control.c2d(whole, period - delay, "zoh")
-    early = control.c2d(whole, delay, "zoh")
-    phi, gamma0, gamma1 = late.A @ early.A, late.B, late.A @ early.B
-    return control.ss(
-        np.block([[phi, gamma1], [np.zeros((m, n + m))]]), np.vstack([gamma0, np.eye(m)]),
-        np.hstack([c, np.zeros((c.shape[0], m))]), 0, period,
-    )  # fmt: skip
-
-
 @pytest.fixture(scope="module")
-def eosat():
+def eosat(sampled_plant):
     loaded = study.load(EOSAT)
     sc = loaded.spacecraft
     result = design(sc, loaded.design)
@@ -56,7 +44,7 @@ def eosat():
         found = loop_margins(loaded.config.params, ctrl, loaded.robustness, name=sc.name)
         imp = loaded.implementation
         plant = (
-            _sampled(a, b, ctrl.measurement, imp.sample_time, imp.delay)
+            sampled_plant(a, b, ctrl.measurement, imp.sample_time, imp.delay)
             if digital
             else control.ss(a, b, ctrl.measurement, 0)
         )
