@@ -28,6 +28,7 @@ campaigns): ``[[A + B D_K C, B C_K], [B_K C, A_K]]``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -152,7 +153,9 @@ class LoopController:
             states=list(self.state_names) or None, name="controller",
         )  # fmt: skip
 
-    def plant(self, a: np.ndarray, b: np.ndarray, input_names=INPUT_NAMES) -> control.StateSpace:
+    def plant(
+        self, a: np.ndarray, b: np.ndarray, input_names: Sequence[str] = INPUT_NAMES
+    ) -> control.StateSpace:
         """The continuous plant with the controller's measurements as outputs.
 
         Parameters
