@@ -374,12 +374,13 @@ def loop_controller(
     c_k = np.zeros((3, 0))
     d_k = gain if feedback != "observer" else np.zeros((3, p))
     l_gain = observer_eigenvalues = None
+    command_input = np.zeros((0, 3))  # how the estimate's prediction sees the command
     if feedback == "observer":
         a, b = spacecraft.state_matrices()
         l_gain, _ = kalman_gain(spacecraft, sensors, implementation)
         if period is None:
             a_k = a - l_gain @ c + b @ gain
-            b_k, c_k = l_gain, gain
+            b_k, c_k, command_input = l_gain, gain, b
             observer_eigenvalues = np.linalg.eigvals(a - l_gain @ c)
             blocks.append(tuple(f"{s}^" for s in spacecraft.state_names))
         else:
@@ -388,7 +389,7 @@ def loop_controller(
             zoh = delayed_zoh(a, b, period, delay)
             observer_eigenvalues = np.linalg.eigvals(zoh.phi - l_gain @ c)
             a_k = zoh.phi - l_gain @ c + zoh.gamma0 @ gain
-            b_k, c_k = l_gain, gain
+            b_k, c_k, command_input = l_gain, gain, zoh.gamma0
             blocks.append(tuple(f"{s}^" for s in spacecraft.state_names))
             if delay > 0:
                 # the computer's copy of the command it sent last sample
@@ -407,9 +408,7 @@ def loop_controller(
         a_new[nk:, nk:] = a_z
         if feedback == "observer":
             # the estimate's prediction and the command copy see u = K x^ + K_i z
-            a_new[: c.shape[1], nk:] = (
-                b @ k_i if period is None else zoh.gamma0 @ k_i  # type: ignore[possibly-undefined]
-            )
+            a_new[: c.shape[1], nk:] = command_input @ k_i
             if period is not None and delay > 0:
                 a_new[c.shape[1] : nk, nk:] = k_i
         a_k = a_new
