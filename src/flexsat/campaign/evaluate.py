@@ -68,12 +68,12 @@ class SpacecraftContext:
     @property
     def loop(self) -> str:
         """The loop whose eigenvalues are computed, in words (the ``"loop"`` of the outputs)."""
-        words = (
-            "state feedback u = K x, continuous"
-            if self.controller is None
-            else (self.controller.loop)
-        )
-        if self.compute == "manoeuvre" and self.controller is not None:
+        if self.controller is None:
+            from flexsat.design.loop import STATE_FEEDBACK
+
+            return STATE_FEEDBACK
+        words = self.controller.loop
+        if self.compute == "manoeuvre":
             words += "; manoeuvres under the state-feedback gain u = K x (no observer)"
         return words
 

@@ -47,6 +47,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "FEEDBACK_KINDS",
+    "STATE_FEEDBACK",
     "LoopController",
     "LoopCoupling",
     "closed_loop_matrix",
@@ -67,6 +68,10 @@ _WORDS = {
     "output": "static output feedback u = K_y y (star tracker angles, gyro rates)",
     "observer": "observer-based (steady-state Kalman filter) u = K x^ on star tracker and gyros",
 }
+
+STATE_FEEDBACK = f"{_WORDS['state']}, continuous"
+"""The loop of a bare state gain in words: :attr:`LoopController.loop` of continuous state
+feedback, what an analysis given a gain (not a controller) says it analysed."""
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from flexsat.design.loop import STATE_FEEDBACK
 from flexsat.errors import InputError
 from flexsat.progress import ProgressMode
 from flexsat.progress import progress as progress_display
@@ -37,9 +38,6 @@ if TYPE_CHECKING:
     from flexsat.design.loop import LoopController
 
 __all__ = ["RobustnessStudy", "analyse", "study"]
-
-STATE_FEEDBACK = "state feedback u = K x, continuous"
-"""The loop of a bare gain (:attr:`flexsat.design.loop.LoopController.loop`'s words)."""
 
 
 @dataclass(frozen=True)
