@@ -75,7 +75,20 @@ class Integrators:
         self.state = np.zeros((n_samples + 1, 3))
 
     def command(self, k: int, angles: np.ndarray) -> np.ndarray:
-        """``K_i z_k`` (N m), and ``z_{k+1}`` from the measured angles (rad) of sample k."""
+        """``K_i z_k``, and ``z_{k+1}`` from sample k's measured angles.
+
+        Parameters
+        ----------
+        k : int
+            The sample.
+        angles : ndarray, shape (3,)
+            The measured roll, pitch, yaw, rad.
+
+        Returns
+        -------
+        ndarray, shape (3,)
+            ``K_i z_k``, N m.
+        """
         r = self.reference if self.reference.ndim == 1 else self.reference[k]
         self.state[k + 1] = self.state[k] + self.sample_time * (angles - r)
         return self.gain @ self.state[k]
