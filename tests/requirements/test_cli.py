@@ -125,18 +125,21 @@ def test_design_checks_only_the_panel_damping(tmp_path):
     assert rows["roll.settling_time"]["checked_on"] == "not checked by this command (no manoeuvre)"
 
 
-def test_margins_fail_the_disk_margin_on_both_loops():
+def test_margins_check_the_disk_margin_on_both_observer_loops():
     done = _flexsat("margins", str(EOSAT), "--json", "--strict")
-    assert done.returncode == 3, done.stderr
+    assert done.returncode == 0, done.stderr
     document = json.loads(done.stdout)
     disk = [r for r in document["verdict"]["requirements"] if r["name"] == "min_disk_margin"]
     assert [r["checked_on"].split(",")[0] for r in disk] == [
         "margins (continuous loop)",
         "margins (sampled loop",
     ]
-    # the smallest multiloop disk margin is at the states: 0.0173 continuous, 0.0165 sampled
-    assert [r["achieved"] for r in disk] == pytest.approx([0.01731, 0.01653], rel=1e-2)
-    assert all(r["pass"] is False for r in disk)
+    # eosat's loop is the observer-based controller's ([sensors]): the smallest multiloop disk
+    # margin is at the measured outputs, 0.642 continuous, 0.637 sampled (the full-state gain's
+    # was 0.017 at the states, which no sensor measures)
+    assert all("output multiloop" in r["checked_on"] for r in disk)
+    assert [r["achieved"] for r in disk] == pytest.approx([0.6417, 0.6372], rel=1e-3)
+    assert all(r["pass"] is True for r in disk)
 
 
 def test_run_checks_its_own_results():
@@ -190,16 +193,17 @@ def test_campaign_checks_the_failure_probability(tmp_path):
     done = _flexsat(*args, "--json", "--strict")
     assert done.returncode == 3, done.stderr
     document = json.loads(done.stdout)
-    # 8 of 100 samples miss min_attitude_damping = 0.6: 8 %, interval [3.5 %, 15.2 %]
-    assert document["failure"]["failures"] == 8
+    # under the observer-based controller ([sensors]: the whole loop's eigenvalues, the
+    # filter's among them) 16 of 100 samples miss min_attitude_damping: 16 %, [9.4 %, 24.7 %]
+    assert document["failure"]["failures"] == 16
     row = _rows(document)["max_failure_probability"]
-    assert row["achieved"] == pytest.approx(0.15156, rel=1e-4)
+    assert row["achieved"] == pytest.approx(0.24679, rel=1e-4)
     assert row["achieved"] == document["failure"]["high"]
     assert row["pass"] is False
     assert _rows(document)["max_mu_rs"]["pass"] is None
     assert json.loads((out / "summary.json").read_text())["verdict"] == document["verdict"]
     assert done.stderr.strip().splitlines()[-1] == (
-        "flexsat campaign: --strict: 1 requirement not met: max_failure_probability 0.1516 "
+        "flexsat campaign: --strict: 1 requirement not met: max_failure_probability 0.2468 "
         "(target 0.05)"
     )
 
