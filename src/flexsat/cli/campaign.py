@@ -144,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
         engine = f"{workers} local process{'es' if workers > 1 else ''}"
 
     def announce(store: Any) -> None:
+        info(f"campaign: loop: {spec.context.loop}")
         for message in store.discarded:
             info(f"campaign: {message}")
         done = store.samples_done
@@ -154,7 +155,6 @@ def run(args: argparse.Namespace) -> int:
         )
 
     document: dict[str, Any] = {"loop": spec.context.loop}
-    info(f"campaign: loop: {spec.context.loop}")
     verdicts: list[Any] = []
 
     def summarise(table: Any, outcome: Any) -> None:
