@@ -52,3 +52,58 @@ def eosat_slew(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("eosat-slew") / "eosat.toml"
     path.write_text(text)
     return path
+def observer_config_text() -> str:
+    """examples/paper.toml made small for the observer loop's tests: damped panels (a Kalman
+    filter needs them), [sensors] (star tracker and gyros) and [implementation] (10 Hz, 20 ms),
+    an eigenvalue campaign, and a [robustness] section of two real parameters (the panels'
+    damping +-99 %, the yaw inertia +-20 %) on 20 frequencies, no unmodelled dynamics."""
+    import re
+
+    text = (EXAMPLES / "paper.toml").read_text()
+    text = re.sub(r"(?m)^damping_ratio = 0\.0\b.*$", "damping_ratio = 0.005", text)
+    text = re.sub(r'(?m)^compute = "manoeuvre".*$', 'compute = "eigenvalues"', text)
+    text = re.sub(r"(?m)^max_(settling_time|overshoot) = .*\n", "", text)
+    text = text.replace("points = 200 }", "points = 20 }")
+    text = re.sub(r"(?ms)^\[robustness\.unmodelled\]\n.*?\n\n", "", text)
+    text = re.sub(
+        r"(?ms)^\[robustness\.parameters\]\n.*?\n\n",
+        '[robustness.parameters]\n"panels.damping_ratio" = { nominal = 0.005, percentage = 99 }\n'
+        '"hub.inertia.z" = { percentage = 20 }\n\n',
+        text,
+    )
+    return text + (
+        "\n[sensors]\nstar_tracker = { noise = 5.0, rate = 10.0 }\n"
+        "gyro = { angle_random_walk = 1e-6, bias_instability = 1e-7 }\n"
+        "\n[implementation]\nsample_time = 0.1\ndelay = 0.02\n"
+    )
+
+
+@pytest.fixture(scope="session")
+def observer_config(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """:func:`observer_config_text` written to a file."""
+    path = tmp_path_factory.mktemp("observer") / "observer.toml"
+    path.write_text(observer_config_text())
+    return path
+
+
+@pytest.fixture(scope="session")
+def sampled_plant():
+    """``(a, b, c, period, delay) -> control.StateSpace``: the plant sampled with its delay,
+    built from python-control's ``c2d`` (two zero-order holds, over ``period - delay`` and over
+    ``delay``, composed), independently of :func:`flexsat.sim.sampled.delayed_zoh`: state
+    ``[x_k, u_{k-1}]``, outputs ``C x_k``, ``dt = period``."""
+    import control
+    import numpy as np
+
+    def build(a, b, c, period, delay):
+        n, m = b.shape
+        whole = control.ss(a, b, np.eye(n), np.zeros((n, m)))
+        late = control.c2d(whole, period - delay, "zoh")
+        early = control.c2d(whole, delay, "zoh")
+        phi, gamma0, gamma1 = late.A @ early.A, late.B, late.A @ early.B
+        return control.ss(
+            np.block([[phi, gamma1], [np.zeros((m, n + m))]]), np.vstack([gamma0, np.eye(m)]),
+            np.hstack([c, np.zeros((c.shape[0], m))]), 0, period,
+        )  # fmt: skip
+
+    return build
