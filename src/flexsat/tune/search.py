@@ -63,7 +63,7 @@ _MAX_DAMPING = 0.95
 """Largest attitude damping ratio tried."""
 
 
-def robust_stability(study: Study, gain: np.ndarray) -> Any:
+def robust_stability(study: Study, gain: Any) -> Any:
     """The certified robust stability margin of the loop closed by ``gain``, and nothing else.
 
     The cheapest certified check of ``max_mu_rs`` / ``min_stability_margin``: the margin's own
@@ -75,8 +75,10 @@ def robust_stability(study: Study, gain: np.ndarray) -> Any:
     ----------
     study : Study
         With ``[robustness]`` (the uncertainty).
-    gain : ndarray, shape (3, 2 nq)
-        State feedback u = K x, N m per state unit.
+    gain : ndarray, shape (3, 2 nq), or LoopController
+        State feedback u = K x, N m per state unit, or the controller that flies
+        (:func:`flexsat.design.loop.study_controller`: with ``[sensors]`` the observer-based
+        one), as :func:`flexsat.robustness.uncertain_loop` takes it.
 
     Returns
     -------
@@ -387,6 +389,7 @@ class _Search:
 
     def finalist_stage(self, work: _Work) -> bool:
         """The expensive checks: margins and robust stability; True when feasible."""
+        from flexsat.design.loop import study_controller
         from flexsat.robustness import loop_margins
 
         study = self.study
@@ -397,17 +400,22 @@ class _Search:
             getattr(wanted, k) is not None
             for k in ("min_disk_margin", "min_gain_margin_db", "min_phase_margin_deg")
         )
-        if margins_wanted and work.design.integral_gain is None:
+        if margins_wanted:
             location = wanted.disk_margin_location
             where = ("input", "output") if location == "any" else (location,)
             loops = []
             kinds = [None] if study.implementation is None else [None, study.implementation]
             for implementation in kinds:
                 # the continuous loop first: the sampled one (dearer) only if it passes
+                # the loop that flies (with [sensors] the observer-based controller), as
+                # flexsat margins and flexsat run analyse it
+                controller = study_controller(
+                    study, work.design, digital=implementation is not None
+                )
                 loops.append(
                     loop_margins(
                         study.config.params,
-                        work.design.gain,
+                        controller,
                         study.robustness,
                         name=study.spacecraft.name,
                         implementation=implementation,
@@ -431,13 +439,13 @@ class _Search:
                     found = robustness_study(
                         study.config.params,
                         study.spacecraft.coordinate_kinds,
-                        work.design.gain,
+                        study_controller(study, work.design),
                         study.robustness,
                     )
                     results["robustness"] = found
                     margin = found.stability_margin
                 else:
-                    margin = robust_stability(study, work.design.gain)
+                    margin = robust_stability(study, study_controller(study, work.design))
                     results["stability_margin"] = margin
             except InputError as exc:
                 work.error = f"robust stability: {exc}"
