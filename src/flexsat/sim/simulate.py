@@ -242,8 +242,10 @@ def _run_batch(
     u_ff: np.ndarray | None = None,
     schedule: Schedule | None = None,
     integral: np.ndarray | None = None,
+    max_steps: int = MAX_STEPS,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Simulate a batch of closed loops on the output grid.
+    """Simulate a batch of closed loops on the output grid (at most ``max_steps`` integrator
+    steps per loop: the loops that need more stop there, flagged by their status).
 
     Returns
     -------
@@ -260,7 +262,7 @@ def _run_batch(
         return run_array_batch(
             arrays, a, b, gains, x_ref, t_eval, nonlinear=nonlinear, wheels=wheels,
             saturation=saturation, disturbance=disturbance, rtol=rtol, atol=atol,
-            bounds=_bounds(n)[:n], max_steps=MAX_STEPS, step_control=step_control,
+            bounds=_bounds(n)[:n], max_steps=max_steps, step_control=step_control,
             u_ff=u_ff, schedule=schedule, integral=integral,
         )  # fmt: skip
     a_cl, b_w = closed_loop_matrices(a, b, gains, integral)
@@ -311,7 +313,7 @@ def _run_batch(
         n_outputs=n + 6,
         divergence=_bounds(n, size),
         step_control=step_control,
-        max_steps=MAX_STEPS,
+        max_steps=max_steps,
         relinearize=loop.relinearize if max_torque is not None else None,
     )
     return sol.y, sol.status, sol.t_reached, a_cl, b_w
@@ -689,6 +691,7 @@ def simulate_batch(
     chunk: int = 500,
     feedforward: bool = True,
     integral: np.ndarray | None = None,
+    max_steps: int = MAX_STEPS,
 ) -> BatchResult:
     """Step manoeuvres of B sampled spacecraft at once; returns per-sample metrics.
 
@@ -720,6 +723,10 @@ def simulate_batch(
         it): ``u = u_ff + K (x - x_ref)`` holds each step exactly on the nominal linear model.
     integral : ndarray, shape (B, 3, 3), optional
         ``K_i`` per sample: integral action on the attitude errors.
+    max_steps : int
+        Integrator steps allowed per sample (default ``MAX_STEPS``); a sample that needs more
+        (a stiff loop, e.g. a high gain chattering at the wheel limits) stops there and is
+        flagged by its status, so that one sample cannot hold up the batch for minutes.
 
     Returns
     -------
@@ -736,6 +743,8 @@ def simulate_batch(
     t_eval = _output_times(t_final, dt)
     if not (isinstance(chunk, int) and chunk > 0):
         raise InputError(f"chunk = {chunk!r}: must be a positive whole number")
+    if not (isinstance(max_steps, int) and max_steps > 0):
+        raise InputError(f"max_steps = {max_steps!r}: must be a positive whole number")
     bend, twist = _panel_maps(nominal)
     u_ff = None
     if feedforward:
@@ -767,6 +776,7 @@ def simulate_batch(
             step_control=step_control,
             u_ff=None if u_ff is None else u_ff[part],
             integral=None if integral is None else integral[part],
+            max_steps=max_steps,
         )
         momentum, torque, _, dynamic = _wheel_layout(n, nominal.wheels, a_cl.shape[-1])
         _, stable = _stability(a_cl[:, dynamic][:, :, dynamic])

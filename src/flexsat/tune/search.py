@@ -39,6 +39,7 @@ from flexsat.errors import InputError
 from flexsat.names import AXES, COORDINATE_KINDS
 from flexsat.progress import ProgressMode, progress
 from flexsat.requirements import ManoeuvreResult, Verdict, check_requirements
+from flexsat.sim.integrators import TOO_MANY_STEPS
 from flexsat.tune.options import OBJECTIVES, TuneOptions
 from flexsat.tune.result import Candidate, Choice, TuneResult
 
@@ -46,10 +47,30 @@ if TYPE_CHECKING:
     from flexsat.design.result import Design
     from flexsat.study import Study
 
-__all__ = ["BATCH", "CHEAP_FRACTION", "robust_stability", "tune"]
+__all__ = [
+    "BATCH",
+    "CHEAP_FRACTION",
+    "LINEAR_TORQUE_FACTOR",
+    "MANOEUVRE_STEPS",
+    "robust_stability",
+    "tune",
+]
 
 BATCH = 8
 """Candidates drawn, designed and flown together (one :func:`flexsat.sim.simulate_batch`)."""
+
+MANOEUVRE_STEPS = 2000
+"""Integrator steps allowed per candidate manoeuvre (``simulate_batch(max_steps=)``): four times
+what eosat's designs within the wheel limits need for its 200 s (500 steps suffice); a stiffer
+loop, a high gain chattering at the wheel limits, stops there and is rejected with its reason
+instead of holding up its batch for minutes (on eosat one candidate with ||K|| = 4.5e6 took
+280 s of a 120 s budget)."""
+
+LINEAR_TORQUE_FACTOR = 10.0
+"""A candidate whose linear, unsaturated step asks more than this times a wheel's torque limit
+(or leaves the model's bounds) is not flown: its saturated manoeuvre is a high gain chattering
+at the limits, which the integrator resolves in minutes (on eosat such candidates had gains of
+1e5 to 5e6 and asked 100 to 1,300 times the limit; every other candidate at most 3.6 times)."""
 
 CHEAP_FRACTION = 0.6
 """Share of the budget spent drawing candidates and giving them the cheap checks until the
@@ -296,17 +317,52 @@ class _Search:
             work.error = "design: the closed loop is unstable"
             work.seconds = self.elapsed()
             return False
+        unstable = self._sampled_loop_unstable(work.design)
+        if unstable:
+            # the flight software's loop diverges: no manoeuvre to fly (and a gain too fast
+            # for the sample rate makes the saturated simulation stiff: minutes of wasted budget)
+            work.error = f"design: {unstable}"
+            work.seconds = self.elapsed()
+            return False
         return self.check(work)
+
+    def _sampled_loop_unstable(self, design: Any) -> str:
+        """With ``[implementation]``: why the sampled loop that flies (the digital controller,
+        through the observer with ``[sensors]``) is unstable, or "" when it is stable (or the
+        study has no implementation)."""
+        from flexsat.design.loop import study_controller
+
+        study = self.study
+        if study.implementation is None:
+            return ""
+        controller = study_controller(study, design, digital=True)
+        a, b = study.spacecraft.state_matrices()
+        radius = float(np.max(np.abs(controller.eigenvalues(a, b))))
+        if radius < 1.0:
+            return ""
+        return (
+            f"the sampled loop ({controller.loop}, T = {controller.sample_time:g} s) is unstable "
+            f"(largest |z| = {radius:.4g})"
+        )
 
     def manoeuvre_stage(self, batch: Sequence[_Work]) -> None:
         """Fly the configured manoeuvre on every axis for each candidate of ``batch``."""
         if not batch:
             return
         options = self.study.simulation
+        fly = self._steps if options.profile == "step" else self._slews
         if options.profile == "step":
-            self._steps(batch)
-        else:
-            self._slews(batch)
+            self._linear_screen(batch)
+        for work in batch:
+            if work.error is not None:
+                continue
+            # one candidate at a time (its three axes together), the clock read between them:
+            # a stiff candidate's seconds cannot be known beforehand
+            if self.elapsed() >= self.budget:
+                work.error = "manoeuvre: not flown, the search budget was spent"
+                work.seconds = self.elapsed()
+                continue
+            fly([work])
         for work in batch:
             if work.error is not None:
                 continue
@@ -329,6 +385,45 @@ class _Search:
             saturation=options.saturation,
         )
 
+    def _linear_screen(self, batch: Sequence[_Work]) -> None:
+        """Each candidate's step on every axis on the linear model without saturation (exact,
+        milliseconds): out with those asking more than ``LINEAR_TORQUE_FACTOR`` times a wheel's
+        limit."""
+        from flexsat import sim
+        from flexsat.spacecraft import stack_arrays
+
+        sc, options = self.study.spacecraft, self.study.simulation
+        if sc.wheels is None or not batch:
+            return
+        limit = np.asarray(sc.wheels.max_torque, dtype=float)
+        runs = [(work, axis) for work in batch for axis in AXES]
+        references = np.zeros((len(runs), 3))
+        for i, (_, axis) in enumerate(runs):
+            references[i, AXES.index(axis)] = options.step
+        integral = [w.design.integral_gain for w, _ in runs]
+        with np.errstate(over="ignore", invalid="ignore"):
+            result = sim.simulate_batch(
+                stack_arrays([sc.arrays] * len(runs)),
+                np.stack([w.design.gain for w, _ in runs]),
+                references,
+                nominal=sc,
+                nonlinear=False,
+                integral=None if integral[0] is None else np.stack(integral),
+                **{**options.integration, "saturation": False},
+            )
+        peak = np.asarray(result.metrics.peak_torque, dtype=float).reshape(len(runs), -1)
+        for i, (work, axis) in enumerate(runs):
+            if work.error is not None:
+                continue
+            ratio = float(np.max(peak[i] / limit))
+            if result.status[i] != 0 or not ratio <= LINEAR_TORQUE_FACTOR:
+                asked = "leaves the model's bounds" if result.status[i] else f"{ratio:.3g} times"
+                work.error = (
+                    f"{axis} manoeuvre: not flown, its linear unsaturated step asks {asked} a "
+                    f"wheel's torque limit (at most {LINEAR_TORQUE_FACTOR:g} times)"
+                )
+                work.seconds = self.elapsed()
+
     def _steps(self, batch: Sequence[_Work]) -> None:
         from flexsat import sim
         from flexsat.spacecraft import stack_arrays
@@ -348,11 +443,15 @@ class _Search:
                 nominal=sc,
                 nonlinear=options.nonlinear,
                 integral=None if integral[0] is None else np.stack(integral),
+                max_steps=MANOEUVRE_STEPS,
                 **options.integration,
             )
         for i, (work, axis) in enumerate(runs):
             if result.status[i] != 0:
-                work.error = f"{axis} manoeuvre: {result.messages[i]}"
+                why = result.messages[i]
+                if result.status[i] == TOO_MANY_STEPS:
+                    why += f" ({MANOEUVRE_STEPS} steps: too stiff a loop to fly)"
+                work.error = f"{axis} manoeuvre: {why}"
                 work.seconds = self.elapsed()
                 continue
             metrics = sim.StepMetrics(
