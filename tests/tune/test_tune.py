@@ -229,3 +229,40 @@ def test_design_toml_gives_the_options_back():
     assert options_from_config(document["design"]) == paper.design
     original = tomllib.loads((EXAMPLES / "paper.toml").read_text())
     assert document["robustness"] == original["robustness"]
+
+
+def test_a_gain_asking_far_beyond_the_wheels_is_not_flown(minisat):
+    # the linear screen before the nonlinear manoeuvre: the one-pass gain asks its linear step's
+    # peak torque (computed here independently by sim.simulate, linear, unsaturated); the same
+    # gain 100 times larger than the factor allows is screened out with the ratio named, the
+    # original is not
+    from types import SimpleNamespace
+
+    from flexsat import sim
+    from flexsat.tune.search import LINEAR_TORQUE_FACTOR, _Search
+
+    sc, options = minisat.spacecraft, minisat.simulation
+    base = design(sc, minisat.design)
+    limit = np.asarray(sc.wheels.max_torque, dtype=float)
+    ratio = 0.0
+    for axis in AXES:
+        angles = np.zeros(3)
+        angles[AXES.index(axis)] = options.step
+        response = sim.simulate(
+            sc,
+            base,
+            reference=angles,
+            nonlinear=False,
+            **{**options.integration, "saturation": False},
+        )
+        ratio = max(
+            ratio, float(np.max(np.asarray(sim.step_metrics(response).peak_torque) / limit))
+        )
+    assert ratio < LINEAR_TORQUE_FACTOR
+    scale = 100.0 * LINEAR_TORQUE_FACTOR / ratio
+    loud = SimpleNamespace(gain=base.gain * scale, integral_gain=None)
+    search = _Search(minisat, minisat.tune or tune_options_from_config({}), 0, 600.0)
+    works = [SimpleNamespace(design=d, error=None, seconds=None) for d in (base, loud)]
+    search._linear_screen(works)
+    assert works[0].error is None
+    assert "not flown, its linear unsaturated step" in works[1].error

@@ -416,13 +416,18 @@ class _Search:
             if work.error is not None:
                 continue
             ratio = float(np.max(peak[i] / limit))
-            if result.status[i] != 0 or not ratio <= LINEAR_TORQUE_FACTOR:
-                asked = "leaves the model's bounds" if result.status[i] else f"{ratio:.3g} times"
+            if result.status[i] != 0:
                 work.error = (
-                    f"{axis} manoeuvre: not flown, its linear unsaturated step asks {asked} a "
-                    f"wheel's torque limit (at most {LINEAR_TORQUE_FACTOR:g} times)"
+                    f"{axis} manoeuvre: not flown, its linear unsaturated step {result.messages[i]}"
                 )
-                work.seconds = self.elapsed()
+            elif not ratio <= LINEAR_TORQUE_FACTOR:
+                work.error = (
+                    f"{axis} manoeuvre: not flown, its linear unsaturated step asks {ratio:.3g} "
+                    f"times a wheel's torque limit (at most {LINEAR_TORQUE_FACTOR:g} times)"
+                )
+            else:
+                continue
+            work.seconds = self.elapsed()
 
     def _steps(self, batch: Sequence[_Work]) -> None:
         from flexsat import sim
