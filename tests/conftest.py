@@ -52,6 +52,8 @@ def eosat_slew(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("eosat-slew") / "eosat.toml"
     path.write_text(text)
     return path
+
+
 def observer_config_text() -> str:
     """examples/paper.toml made small for the observer loop's tests: damped panels (a Kalman
     filter needs them), [sensors] (star tracker and gyros) and [implementation] (10 Hz, 20 ms),
