@@ -389,28 +389,13 @@ class _Search:
         """Each candidate's step on every axis on the linear model without saturation (exact,
         milliseconds): out with those asking more than ``LINEAR_TORQUE_FACTOR`` times a wheel's
         limit."""
-        from flexsat import sim
-        from flexsat.spacecraft import stack_arrays
-
         sc, options = self.study.spacecraft, self.study.simulation
         if sc.wheels is None or not batch:
             return
         limit = np.asarray(sc.wheels.max_torque, dtype=float)
-        runs = [(work, axis) for work in batch for axis in AXES]
-        references = np.zeros((len(runs), 3))
-        for i, (_, axis) in enumerate(runs):
-            references[i, AXES.index(axis)] = options.step
-        integral = [w.design.integral_gain for w, _ in runs]
-        with np.errstate(over="ignore", invalid="ignore"):
-            result = sim.simulate_batch(
-                stack_arrays([sc.arrays] * len(runs)),
-                np.stack([w.design.gain for w, _ in runs]),
-                references,
-                nominal=sc,
-                nonlinear=False,
-                integral=None if integral[0] is None else np.stack(integral),
-                **{**options.integration, "saturation": False},
-            )
+        runs, result = self._fly_steps(
+            batch, nonlinear=False, **{**options.integration, "saturation": False}
+        )
         peak = np.asarray(result.metrics.peak_torque, dtype=float).reshape(len(runs), -1)
         for i, (work, axis) in enumerate(runs):
             if work.error is not None:
@@ -429,15 +414,17 @@ class _Search:
                 continue
             work.seconds = self.elapsed()
 
-    def _steps(self, batch: Sequence[_Work]) -> None:
+    def _fly_steps(self, batch: Sequence[_Work], **settings: Any) -> tuple[list, Any]:
+        """Every candidate's step on each axis in one :func:`flexsat.sim.simulate_batch` (with
+        ``settings``): the runs (candidate, axis) and their result."""
         from flexsat import sim
         from flexsat.spacecraft import stack_arrays
 
-        sc, options = self.study.spacecraft, self.study.simulation
+        sc, step = self.study.spacecraft, self.study.simulation.step
         runs = [(work, axis) for work in batch for axis in AXES]
         references = np.zeros((len(runs), 3))
         for i, (_, axis) in enumerate(runs):
-            references[i, AXES.index(axis)] = options.step
+            references[i, AXES.index(axis)] = step
         integral = [w.design.integral_gain for w, _ in runs]
         # a candidate whose run blows up overflows on its way out: flagged by its status
         with np.errstate(over="ignore", invalid="ignore"):
@@ -446,11 +433,17 @@ class _Search:
                 np.stack([w.design.gain for w, _ in runs]),
                 references,
                 nominal=sc,
-                nonlinear=options.nonlinear,
                 integral=None if integral[0] is None else np.stack(integral),
                 max_steps=MANOEUVRE_STEPS,
-                **options.integration,
+                **settings,
             )
+        return runs, result
+
+    def _steps(self, batch: Sequence[_Work]) -> None:
+        from flexsat import sim
+
+        options = self.study.simulation
+        runs, result = self._fly_steps(batch, nonlinear=options.nonlinear, **options.integration)
         for i, (work, axis) in enumerate(runs):
             if result.status[i] != 0:
                 why = result.messages[i]
