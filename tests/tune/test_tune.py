@@ -266,3 +266,23 @@ def test_a_gain_asking_far_beyond_the_wheels_is_not_flown(minisat):
     search._linear_screen(works)
     assert works[0].error is None
     assert "not flown, its linear unsaturated step" in works[1].error
+
+
+def test_the_report_section_tuning_says_what_the_search_did(tuned):
+    # the section flexsat tune adds to the winner's report (build_report(..., tuning=)):
+    # its numbers are the search's own, its best candidate first
+    from flexsat.report.sections import tuning_section
+
+    section = tuning_section(tuned)
+    summary, best, figure = section.items
+    rows = dict(summary.rows)
+    assert rows["candidates evaluated"] == str(len(tuned.candidates)) == "8"
+    assert rows["candidates meeting every checked requirement"] == str(
+        sum(c.feasible for c in tuned.candidates)
+    )
+    assert rows["one-pass design fails"].split(", ") == [
+        r.name for r in tuned.one_pass.verdict.failed
+    ]
+    assert best.rows[0][0] == str(tuned.best.index) and best.rows[0][2] == "yes"
+    assert best.rows[0][3] == pytest.approx(tuned.best.objective)
+    assert figure.png.startswith(b"\x89PNG")

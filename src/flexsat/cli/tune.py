@@ -117,7 +117,7 @@ def _write(result: Any, study: Any, folder: Path, report: bool) -> tuple[list[st
     info("flexsat tune: the winner's report (flexsat run of DIR/config.toml)")
     results = run_study(tuned)
     (folder / "report").mkdir()
-    write_report(build_report(results), results.as_dict(), folder / "report")
+    write_report(build_report(results, tuning=result), results.as_dict(), folder / "report")
     written.append("report/report.html")
     return written, None if results.verdict is None else results.verdict.ea
 

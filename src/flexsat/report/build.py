@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from flexsat.report import paper
 from flexsat.report.document import Report
 from flexsat.report.results import RunInfo, StudyResults
@@ -18,6 +20,7 @@ from flexsat.report.sections import (
     open_loop_section,
     robustness_section,
     simulation_section,
+    tuning_section,
     verdict_paragraph,
     verdict_section,
     what_holds,
@@ -26,13 +29,16 @@ from flexsat.report.sections import (
 __all__ = ["build_report"]
 
 
-def build_report(results: StudyResults) -> Report:
+def build_report(results: StudyResults, *, tuning: Any = None) -> Report:
     """Build every section of the report of a study.
 
     Parameters
     ----------
     results : StudyResults
         From :func:`flexsat.report.study.run_study`.
+    tuning : flexsat.tune.TuneResult, optional
+        The search that found the study's design (``flexsat tune``): a section "Tuning"
+        after the requirements.
 
     Returns
     -------
@@ -48,6 +54,7 @@ def build_report(results: StudyResults) -> Report:
     ]
     sections = (
         verdict_section(results.verdict),
+        *(() if tuning is None else (tuning_section(tuning),)),
         open_loop_section(results.modal, paper_study=reproduces),
         design_section(
             results.design,
@@ -92,8 +99,9 @@ def build_report(results: StudyResults) -> Report:
                 f"What holds for {sc.name!r} and what does not, from this run's results: "
                 + what_holds(results),
                 "This report is the design dossier of the spacecraft described by the config "
-                "named above: its open-loop modes, a static state-feedback controller u = K x "
-                "designed by eigenstructure assignment (EA) so that attitude manoeuvres do not "
+                "named above: its open-loop modes, a state-feedback gain u = K x (flown as the "
+                "Design section's loop says) designed by eigenstructure assignment (EA) so that "
+                "attitude manoeuvres do not "
                 "excite the panels, with the eigenvalues requested and obtained and the "
                 "eigenvector entries that could only be fitted, EA beside pole placement and "
                 "LQR, linear and nonlinear manoeuvres, stability margins and a mu-analysis of "

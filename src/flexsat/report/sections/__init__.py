@@ -17,6 +17,7 @@ from flexsat.report.sections.manoeuvres import simulation_section
 from flexsat.report.sections.margins import margins_section
 from flexsat.report.sections.open_loop import open_loop_section
 from flexsat.report.sections.robustness import robustness_section
+from flexsat.report.sections.tuning import tuning_section
 from flexsat.report.sections.verdict import verdict_paragraph, verdict_section
 
 __all__ = [
@@ -32,6 +33,7 @@ __all__ = [
     "paper_match",
     "robustness_section",
     "simulation_section",
+    "tuning_section",
     "verdict_paragraph",
     "verdict_section",
     "what_holds",
