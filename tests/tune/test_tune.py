@@ -262,7 +262,10 @@ def test_a_gain_asking_far_beyond_the_wheels_is_not_flown(minisat):
     scale = 100.0 * LINEAR_TORQUE_FACTOR / ratio
     loud = SimpleNamespace(gain=base.gain * scale, integral_gain=None)
     search = _Search(minisat, minisat.tune or tune_options_from_config({}), 0, 600.0)
-    works = [SimpleNamespace(design=d, error=None, seconds=None) for d in (base, loud)]
+    works = [
+        SimpleNamespace(index=k, design=d, error=None, seconds=None)
+        for k, d in enumerate((base, loud))
+    ]
     search._linear_screen(works)
     assert works[0].error is None
     assert "not flown, its linear unsaturated step" in works[1].error

@@ -263,6 +263,8 @@ class _Search:
         self.first_feasible: float | None = None
         # the one-pass design's largest Table 3 coupling, which "keep" may not exceed
         self.decoupling_limit = math.inf
+        # the largest multiple of a wheel's torque limit the one-pass design's linear step asks
+        self.linear_torque = 1.0
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.start
@@ -387,8 +389,11 @@ class _Search:
 
     def _linear_screen(self, batch: Sequence[_Work]) -> None:
         """Each candidate's step on every axis on the linear model without saturation (exact,
-        milliseconds): out with those asking more than ``LINEAR_TORQUE_FACTOR`` times a wheel's
-        limit."""
+        milliseconds): out with those that leave the model's bounds or ask more than
+        ``LINEAR_TORQUE_FACTOR`` times a wheel's limit and that many times what the one-pass
+        design asks (the paper's own design asks 288 times its 0.1 N m wheels: a design that
+        saturates by choice is not screened out, only one far beyond it). The one-pass design
+        (candidate 0) is always flown."""
         sc, options = self.study.spacecraft, self.study.simulation
         if sc.wheels is None or not batch:
             return
@@ -397,21 +402,36 @@ class _Search:
             batch, nonlinear=False, **{**options.integration, "saturation": False}
         )
         peak = np.asarray(result.metrics.peak_torque, dtype=float).reshape(len(runs), -1)
+        # per candidate: the largest multiple of a wheel's limit over its axes (inf where a run
+        # leaves the model's bounds), and on which axis
+        asks: dict[int, tuple[float, str, str]] = {}
         for i, (work, axis) in enumerate(runs):
-            if work.error is not None:
-                continue
-            ratio = float(np.max(peak[i] / limit))
-            if result.status[i] != 0:
-                work.error = (
-                    f"{axis} manoeuvre: not flown, its linear unsaturated step {result.messages[i]}"
-                )
-            elif not ratio <= LINEAR_TORQUE_FACTOR:
-                work.error = (
-                    f"{axis} manoeuvre: not flown, its linear unsaturated step asks {ratio:.3g} "
-                    f"times a wheel's torque limit (at most {LINEAR_TORQUE_FACTOR:g} times)"
-                )
+            ratio = float(np.max(peak[i] / limit)) if result.status[i] == 0 else math.inf
+            ratio = ratio if ratio == ratio else math.inf
+            if result.status[i]:
+                why = result.messages[i]
             else:
+                why = f"{ratio:.3g}" if math.isfinite(ratio) else "became non-finite"
+            if ratio > asks.get(id(work), (-math.inf,))[0]:
+                asks[id(work)] = (ratio, axis, why)
+        for work in batch:
+            ratio, axis, why = asks[id(work)]
+            if work.index == 0:
+                self.linear_torque = ratio if math.isfinite(ratio) else 1.0
                 continue
+            allowed = LINEAR_TORQUE_FACTOR * max(1.0, self.linear_torque)
+            if work.error is not None or ratio <= allowed:
+                continue
+            asked = (
+                why
+                if not math.isfinite(ratio)
+                else (
+                    f"asks {why} times a wheel's torque limit (at most {allowed:.3g} times: "
+                    f"{LINEAR_TORQUE_FACTOR:g} times the limit and the one-pass design's "
+                    f"{self.linear_torque:.3g})"
+                )
+            )
+            work.error = f"{axis} manoeuvre: not flown, its linear unsaturated step {asked}"
             work.seconds = self.elapsed()
 
     def _fly_steps(self, batch: Sequence[_Work], **settings: Any) -> tuple[list, Any]:
