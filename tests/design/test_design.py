@@ -51,7 +51,9 @@ def test_json_has_exactly_the_documented_keys(paper_json):
     assert list(paper_json) == [
         "gain", "modes", "condition_number", "gain_norm", "decoupling",
         "stable", "unstable_modes",  # added by the command line (issue 12, item 2)
+        "loop", "loop_decoupling",  # the loop that flies and Table 3 on it (issue 14)
     ]  # fmt: skip
+    assert paper_json["loop"]["loop"] == "state feedback u = K x, continuous"
     assert (paper_json["stable"], paper_json["unstable_modes"]) == (True, [])
     assert set(paper_json["modes"][0]) == {
         "name", "kind", "desired", "obtained", "damping", "natural_frequency",

@@ -74,7 +74,9 @@ def test_campaign_killed_takes_its_workers_with_it_silently(tmp_path, linux_proc
     assert wait_for(lambda: _chunks_done(out) >= 1, 120)
     lines = _killed(process, workers).splitlines()
     # Only the announcement and progress: no worker traceback, no "leaked semaphore" warning.
-    assert lines[0].startswith("campaign: 400,000 samples"), lines
+    # (the loop analysed, then the announcement)
+    assert lines[0].startswith("campaign: loop: "), lines
+    assert lines[1].startswith("campaign: 400,000 samples"), lines
     assert all(line.startswith("campaign: ") for line in lines), lines
 
 
@@ -91,7 +93,8 @@ def test_campaign_ctrl_c_prints_one_line(tmp_path, linux_proc, moment) -> None:
         f"--out {out}"
     ), lines
     # Before it, the announcement and progress only.
-    assert lines[0].startswith("campaign: 400,000 samples")
+    assert lines[0].startswith("campaign: loop: "), lines
+    assert lines[1].startswith("campaign: 400,000 samples"), lines
     assert all(line.startswith("campaign: ") for line in lines[:-1]), lines
 
 

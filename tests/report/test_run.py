@@ -72,7 +72,13 @@ def test_modal_agrees_with_flexsat_modal(run, single_json):
 
 
 def test_design_agrees_with_flexsat_design(run, single_json):
-    assert_same(run["results"]["design"], single_json("design", str(run["config"])))
+    document = single_json("design", str(run["config"]))
+    # flexsat design also names the loop that flies and measures Table 3 on it; results.json
+    # names the loop where it is analysed (its margins: the same loop, where it is broken)
+    loop = document.pop("loop")["loop"]
+    document.pop("loop_decoupling")
+    assert_same(run["results"]["design"], document)
+    assert run["results"]["margins"]["loop"].startswith(loop.split(", ")[0] + ", broken at")
 
 
 def test_manoeuvres_agree_with_flexsat_simulate(run, single_json):
