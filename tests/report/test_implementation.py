@@ -177,10 +177,12 @@ def test_paper_has_no_implementation():
 
 def test_flexsat_run_on_eosat_without_the_mu_analysis(tmp_path, flexsat):
     # the whole report, but without [robustness] (its mu-analysis is the hour of the eosat run)
+    # and without [campaign] (10,000 samples of the observer loop; the study's campaign is
+    # tested on minisat and paper, tests/report/test_verdict.py)
     text = (EXAMPLES / "eosat.toml").read_text()
-    start, end = text.index("# Robustness (flexsat robust)"), text.index("# Monte Carlo")
+    start = text.index("# Robustness (flexsat robust)")
     config = tmp_path / "eosat.toml"
-    config.write_text(text[:start] + text[end:])
+    config.write_text(text[:start])
     out = tmp_path / "report"
     done = flexsat("run", str(config), "--out", str(out), "--json", timeout=1500)
     assert done.returncode == 0, done.stderr
