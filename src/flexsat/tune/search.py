@@ -57,7 +57,9 @@ __all__ = [
 ]
 
 BATCH = 8
-"""Candidates drawn, designed and flown together (one :func:`flexsat.sim.simulate_batch`)."""
+"""Candidates drawn and designed together; their linear screen is one
+:func:`flexsat.sim.simulate_batch`, their nonlinear steps one batch per candidate (the clock is
+read between candidates)."""
 
 MANOEUVRE_STEPS = 2000
 """Integrator steps allowed per candidate manoeuvre (``simulate_batch(max_steps=)``): four times
