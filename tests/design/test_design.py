@@ -130,6 +130,31 @@ def test_gain_assigns_the_closed_loop(paper_design):
     assert np.all(closed.real < 1e-9)  # no unstable mode left (panel modes undamped)
 
 
+def test_compared_closed_loop_eigenvalues_in_frequency_order(paper_design):
+    """The comparison's eigenvalues are A + B K's (matched one to one against an independent
+    eigvals), in an order that does not depend on LAPACK's: by |lambda|, pairs together with
+    the upper one first."""
+    from flexsat.design.compare import by_frequency, compare_designs
+
+    sc = flexsat.load(PAPER)
+    sys = sc.linearize()
+    ea = compare_designs(sc, paper_design).designs["ea"]
+    got = ea.closed_loop_eigenvalues
+    expected = np.linalg.eigvals(sys.A + sys.B @ paper_design.gain)
+    assert got.shape == expected.shape
+    left = list(expected)
+    for value in got:
+        k = int(np.argmin(np.abs(np.array(left) - value)))
+        assert abs(left[k] - value) <= 1e-9 * max(1.0, abs(value))
+        left.pop(k)
+    assert np.all(np.diff(np.abs(got)) >= -1e-9 * np.abs(got[1:]))
+    pairs = np.flatnonzero(got.imag > 0)
+    assert pairs.size and np.all(got[pairs + 1] == np.conj(got[pairs]))
+    # reversed or shuffled, the same order
+    rng = np.random.default_rng(0)
+    assert np.array_equal(by_frequency(rng.permutation(got)), got)
+
+
 def test_requirement_gives_second_order_mode():
     req = Requirement(settling_time=80.0, overshoot=0.05)
     lam = req.eigenvalue()

@@ -42,6 +42,33 @@ LABELS: Mapping[str, str] = {
 """The compared designs by key, with the name tables and figures give them."""
 
 
+def by_frequency(eigenvalues: np.ndarray) -> np.ndarray:
+    """Eigenvalues by natural frequency |lambda|, then the positive imaginary part first.
+
+    The key of a conjugate pair is computed from (Re, |Im|), so both members get the same
+    frequency bit for bit and stay together, the upper one first; real eigenvalues of equal
+    magnitude go by their real part.
+
+    Parameters
+    ----------
+    eigenvalues : ndarray of complex, shape (n,)
+        Any order (LAPACK's), rad/s.
+
+    Returns
+    -------
+    ndarray of complex, shape (n,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> by_frequency(np.array([-3.0, -1 - 2j, -0.5, -1 + 2j]))
+    array([-0.5+0.j, -1. +2.j, -1. -2.j, -3. +0.j])
+    """
+    values = np.asarray(eigenvalues, dtype=complex)
+    frequency = np.abs(values.real + 1j * np.abs(values.imag))
+    return values[np.lexsort((values.real, -values.imag, frequency))]
+
+
 @dataclass(frozen=True)
 class AxisMode:
     """The closed-loop mode of one attitude axis.
@@ -83,7 +110,8 @@ class ComparedDesign:
     largest_real_part : float
         Of the closed-loop eigenvalues, 1/s.
     closed_loop_eigenvalues : ndarray of complex, shape (2 nq,)
-        rad/s.
+        rad/s, by natural frequency |lambda|, the positive imaginary part of a pair first (an
+        order that does not depend on LAPACK's, so that two runs compare entry by entry).
     axes : mapping of str to AxisMode
         The mode of each attitude axis.
     coupling : mapping of str to mapping of str to float
@@ -308,7 +336,7 @@ def _compared(
         closed = a_aug + b_aug @ np.hstack([gain, integral])
         named, integrators = _integral_loop_modes(spacecraft, closed, targets)
     groups = decoupling_groups(spacecraft)
-    eigenvalues = np.linalg.eigvals(closed)
+    eigenvalues = by_frequency(np.linalg.eigvals(closed))
     couplings = {
         axis: {
             kind: float("nan") if kind == axis else coupling(named[axis].vector, groups, axis, kind)
