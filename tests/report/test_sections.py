@@ -127,6 +127,33 @@ def test_a_margin_below_1_is_said_in_the_margin_table():
     assert verdict.startswith("NO")
 
 
+def test_rs_peak_is_the_certified_bound_where_the_grid_stopped_above_it():
+    """A grid whose RS solve stopped above the margin's certified bound (a user's loop with a
+    drive angle, a repeated real scalar of 8: grid 1.68 at 26.3 rad/s, certified 0.974, margin
+    [1.027, 10.47]): the peaks table, its verdict and the comparison say the certified bound,
+    so that they agree with the margin's "robustly stable"; the note gives the grid's."""
+    import dataclasses
+
+    robustness = _study(_sweep(1.68, 1e-30, 26.3), _sweep(0.5, 0.5, 1.0), _sweep(1.07, 0.9, 2.0))
+    certified = dataclasses.replace(
+        robustness.stability_margin, margin_bounds=(1.027, 10.47), mu_peak_bound=1 / 1.027
+    )
+    robustness = dataclasses.replace(robustness, stability_margin=certified)
+    assert robustness.robust_stable is True
+    assert robustness.robust_stability_peak == pytest.approx(1 / 1.027)
+    section = robustness_section(robustness, {"ea": robustness})
+    _, margin, peaks = section.items[:3]
+    assert margin.rows[0][-1] == "yes"
+    rs = peaks.rows[0]
+    assert rs[1] == pytest.approx(1 / 1.027) and rs[5] is True  # below 1, as the margin says
+    assert "1.68" in peaks.note and "26.3" in peaks.note
+    assert section.items[-1].rows[0][1] == pytest.approx(1 / 1.027)
+    # where the grid's bound is the smaller one, it stays
+    tight = _study(_sweep(0.5, 0.49, 3.0), _sweep(0.5, 0.5, 1.0), _sweep(0.6, 0.5, 2.0))
+    assert tight.robust_stability_peak == 0.5
+    assert robustness_section(tight, {"ea": tight}).items[2].note == ""
+
+
 def test_margins_section_shows_the_margins():
     import control
 

@@ -385,7 +385,12 @@ class StudyResults:
                 for key, d in self.comparison.designs.items()
             },
             "mu_peaks": {
-                key: None if isinstance(mu, NotComputed) else getattr(mu, key).peak_upper
+                key: None
+                if isinstance(mu, NotComputed)
+                # RS: the margin's certified bound where it is below the grid's
+                else mu.robust_stability_peak
+                if key == "robust_stability"
+                else getattr(mu, key).peak_upper
                 for key in keys
             },
             "robust_stability_margin": None

@@ -129,6 +129,21 @@ class RobustnessStudy:
         return None
 
     @property
+    def robust_stability_peak(self) -> float:
+        """Upper bound on the robust stability mu peak over all frequencies: the smaller of the
+        grid's peak upper bound and the margin's certified one (``1 / margin_bounds[0]``, which
+        holds at every frequency, between grid points too).
+
+        The two are computed apart (the margin refines the bound where the grid's solve stopped
+        above the optimum: a loop with a drive angle, a repeated real scalar of 8, had a grid
+        peak of 1.68 and a certified 0.974), so the report's peak agrees with its margin's
+        verdict.
+        """
+        grid = float(self.robust_stability.peak_upper)
+        certified = float(self.stability_margin.mu_peak_bound)
+        return min(grid, certified) if np.isfinite(certified) else grid
+
+    @property
     def worst_delta(self) -> dict[str, float]:
         """Normalised values (1: the edge of the range) of the destabilising perturbation."""
         values = self.stability_margin.real_parameters

@@ -175,17 +175,21 @@ def at_a_glance(results: StudyResults, *, paper_study: bool = False) -> tuple[st
     mu = results.robustness
     if not isinstance(mu, NotComputed):
         rs, rp = mu.robust_stability, mu.robust_performance
+        rs_peak = f"{format_cell(rs.peak_upper)} at {format_cell(rs.peak_frequency)} rad/s"
+        if mu.robust_stability_peak < rs.peak_upper:
+            rs_peak = (
+                f"at most {format_cell(mu.robust_stability_peak)} (certified over all "
+                f"frequencies by the margin; the grid's bound reaches {rs_peak})"
+            )
         if paper_study:
             lines.append(
-                f"mu-analysis (EA): robust stability peak {format_cell(rs.peak_upper)} at "
-                f"{format_cell(rs.peak_frequency)} rad/s (the paper: about 0.9 near 27.7 "
-                f"rad/s), robust performance peak {format_cell(rp.peak_upper)} (the paper: "
-                "below 1)."
+                f"mu-analysis (EA): robust stability peak {rs_peak} (the paper: about 0.9 "
+                f"near 27.7 rad/s), robust performance peak {format_cell(rp.peak_upper)} (the "
+                "paper: below 1)."
             )
         else:
             lines.append(
-                f"mu-analysis (EA): robust stability peak {format_cell(rs.peak_upper)} at "
-                f"{format_cell(rs.peak_frequency)} rad/s, robust performance peak "
+                f"mu-analysis (EA): robust stability peak {rs_peak}, robust performance peak "
                 f"{format_cell(rp.peak_upper)}."
             )
     elif mu.reason == "skipped":

@@ -96,16 +96,26 @@ def robustness_section(
     explanation.append(f"Loop analysed: {robustness.loop} (the comparison designs: u = K x).")
     claim = paper.ROBUST_STABILITY
     rs = robustness.robust_stability
+    # the margin's certified bound where it is below the grid's (it holds at every frequency)
+    rs_upper = robustness.robust_stability_peak
+    certified_note = (
+        f"The robust stability row's upper bound is the margin's, certified over all "
+        f"frequencies ({format_cell(rs_upper)}, 1 / the margin's lower bound): the grid's "
+        f"solve stopped at {format_cell(rs.peak_upper)} at {format_cell(rs.peak_frequency)} "
+        "rad/s, above it (a valid but looser bound; the figure shows both)."
+        if rs_upper < rs.peak_upper
+        else None
+    )
     rows = [
         (
             "robust stability (RS)",
-            rs.peak_upper,
+            rs_upper,
             rs.peak_lower,
             rs.peak_frequency,
-            1.0 / rs.peak_upper if rs.peak_upper else None,
-            rs.peak_upper < 1.0,
+            1.0 / rs_upper if rs_upper else None,
+            rs_upper < 1.0,
             "below 1; peak ≈ 0.9 near the flexion frequency (27.7 rad/s)",
-            relative_difference(rs.peak_upper, claim.robust_stability_peak),
+            relative_difference(rs_upper, claim.robust_stability_peak),
             relative_difference(rs.peak_frequency, claim.peak_frequency),
         )
     ]
@@ -148,7 +158,8 @@ def robustness_section(
             rows=tuple(rows),
             note="The paper prints no table for Figure 7; its text says the RS peak is about "
             "0.9 near the flexion frequency and that RS and RP stay below 1. Its uncertainty "
-            "set and weights are not published, so only the shape can be compared.",
+            "set and weights are not published, so only the shape can be compared."
+            + ("" if certified_note is None else " " + certified_note),
         )
     else:
         table = Table(
@@ -156,6 +167,7 @@ def robustness_section(
             caption="Peaks of mu over frequency, EA design",
             columns=columns,
             rows=tuple(row[: len(columns)] for row in rows),
+            note=certified_note or "",
         )
     lower, upper = robustness.margin_bounds
     verdict = {True: "yes", False: "NO: destabilised inside the uncertainty", None: "undecided"}
@@ -233,6 +245,8 @@ def robustness_section(
                 *(
                     None
                     if isinstance(comparison[k], NotComputed)
+                    else comparison[k].robust_stability_peak
+                    if key == "robust_stability"
                     else getattr(comparison[k], key).peak_upper
                     for k in keys
                 ),
