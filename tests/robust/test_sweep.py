@@ -92,3 +92,72 @@ def test_progress_is_reported_and_changes_nothing():
     # the grid (with points seeded at the lightly damped pole) in batches of 100
     assert calls[0][0] == 100 and calls[0][1] >= 150 and calls[1][0] == calls[0][1]
     assert all(d <= t for d, t in calls) and calls[-1][0] == calls[-1][1] == seen.omega.size
+
+
+def _damped_stack(shape: tuple[int, int], omega: np.ndarray, seed: int) -> np.ndarray:
+    """benchmarks/mu_classes.py's lightly damped system's response (10 modes, 0.5-50 rad/s)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import mu_classes
+
+    return mu_classes.damped_stack(shape, omega, seed)
+
+
+def _lmi_top(M: np.ndarray, D: np.ndarray, G: np.ndarray, bound: float) -> float:
+    """Largest eigenvalue of M^H D M + j (G M - M^H G) - bound^2 D, relative to |D| (<= ~0
+    where D, G prove mu <= bound), computed here without flexsat's certificate."""
+    MH = M.conj().T
+    F = MH @ D @ M + 1j * (G @ M - MH @ G) - bound**2 * D
+    return float(np.linalg.eigvalsh((F + F.conj().T) / 2)[-1] / np.linalg.norm(D, 2))
+
+
+def test_neighbour_polish_lowers_poor_bounds_and_each_one_is_certified():
+    """A lightly damped system's response with four complex scalars (where D scaling alone
+    is the bound): mu's bounds along the stack, then every third row's certificate replaced by
+    a valid poor one (D = I, G = 0, the bound sigma_max). The polish brings those back to
+    near mu's own bound from the neighbours' scalings, never goes above what it was
+    given nor below mu's lower bound (a bound below mu would be wrong), and each bound it
+    returns passes the LMI with the D, G it returns, checked with numpy's eigvalsh."""
+    from flexsat.robust import block_structure
+    from flexsat.robust.sweep import neighbour_polish
+
+    omega = np.logspace(-1, 1.5, 120)
+    M = _damped_stack((4, 4), omega, seed=3)
+    blocks = [[1, 1]] * 4
+    bounds = mu(M, blocks)
+    s = block_structure(blocks, M.shape[-2:])
+    padded = s.pad(M.astype(complex))
+    poor = np.arange(1, 119, 3)
+    upper, D, G = bounds.upper.copy(), bounds.D.copy(), bounds.G.copy()
+    upper[poor] = np.linalg.norm(padded[poor], 2, axis=(1, 2))
+    D[poor], G[poor] = np.eye(4), 0.0
+    polished, Dp, Gp = neighbour_polish(padded, upper, D, G)
+    assert np.all(polished <= upper)
+    assert np.all(polished >= bounds.lower * (1 - 1e-9))
+    # measured: median 1.017, largest 1.115 (near the sharp peaks, where the optimal
+    # scalings move fastest from one frequency to the next)
+    ratio = polished[poor] / bounds.upper[poor]
+    assert np.median(ratio) <= 1.03 and np.max(ratio) <= 1.2
+    assert np.mean(polished[poor] < 0.99 * upper[poor]) > 0.5  # it did something
+    for k in range(omega.size):
+        assert _lmi_top(padded[k], Dp[k], Gp[k], polished[k] * (1 + 1e-7)) <= 1e-9, k
+
+
+def test_neighbour_polish_of_a_repeated_real_stack_is_certified_and_not_above_the_solve():
+    """Repeated real scalars with full Hermitian D, G (where the solves can stop above the
+    optimum): the polished bounds are never above mu's, never below its lower bound, and each
+    passes the LMI with the returned D, G."""
+    from flexsat.robust import block_structure
+    from flexsat.robust.sweep import neighbour_polish
+
+    blocks = [[-3, 0], [-2, 0]]
+    M = _damped_stack((5, 5), np.logspace(-1, 1.5, 60), seed=4)
+    bounds = mu(M, blocks)
+    padded = block_structure(blocks, M.shape[-2:]).pad(M.astype(complex))
+    polished, Dp, Gp = neighbour_polish(padded, bounds.upper, bounds.D, bounds.G)
+    assert np.all(polished <= bounds.upper)
+    assert np.all(polished >= bounds.lower * (1 - 1e-9))
+    for k in range(M.shape[0]):
+        assert _lmi_top(padded[k], Dp[k], Gp[k], polished[k] * (1 + 1e-7)) <= 1e-9, k

@@ -20,7 +20,7 @@ import numpy as np
 from flexsat.robust.blocks import BlockStructure, block_structure
 from flexsat.robust.crossings import real_scalar_crossings
 from flexsat.robust.lft import closed_loop_matrix
-from flexsat.robust.mu import MuBounds, mu, power_lower_bound
+from flexsat.robust.mu import MuBounds, _certify, mu, power_lower_bound
 
 __all__ = ["MuResponse", "critical_eigenvalue", "frequency_response", "mu_response"]
 
@@ -28,6 +28,8 @@ __all__ = ["MuResponse", "critical_eigenvalue", "frequency_response", "mu_respon
 # interpolates along each batch
 _CHUNK = 100
 _FIELDS = ("upper", "lower", "D", "G", "perturbation")
+# passes of the neighbour polish (each one lets a scaling travel one frequency further)
+_POLISH_PASSES = 8
 
 
 def frequency_response(system: control.StateSpace, omega: np.ndarray) -> np.ndarray:
@@ -246,7 +248,9 @@ def mu_response(
         known[0] = _pilot_peak(system, blocks, omega, peak_rtol, n_peaks)
     bounds = bounds_at(omega, 0, omega.size)
     upper, lower, pert = bounds.upper, bounds.lower, bounds.perturbation
-    stopped = bounds.stopped
+    D, G, stopped = bounds.D, bounds.G, bounds.stopped
+    padded = bounds.structure.pad(frequency_response(system, omega).astype(complex))
+    upper, D, G = neighbour_polish(padded, upper, D, G)
     for _ in range(max_rounds if refine else 0):
         new = _refinement_points(omega, upper, peak_rtol, n_peaks, stopped)
         if new.size == 0:
@@ -259,7 +263,61 @@ def mu_response(
         lower = np.concatenate([lower, more.lower])[order]
         pert = np.concatenate([pert, more.perturbation])[order]
         stopped = np.concatenate([stopped, more.stopped])[order]
-    return MuResponse(omega, upper, lower, pert, bounds.structure, stopped)
+        D = np.concatenate([D, more.D])[order]
+        G = np.concatenate([G, more.G])[order]
+        extra = bounds.structure.pad(frequency_response(system, new).astype(complex))
+        padded = np.concatenate([padded, extra])[order]
+        upper, D, G = neighbour_polish(padded, upper, D, G)
+    return MuResponse(omega, upper, np.minimum(lower, upper), pert, bounds.structure, stopped)
+
+
+def neighbour_polish(
+    M: np.ndarray, upper: np.ndarray, D: np.ndarray, G: np.ndarray, passes: int = _POLISH_PASSES
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Upper bounds along a frequency stack lowered where a neighbour's scalings prove less.
+
+    The D-G bound's optimum varies smoothly with frequency, but a solve can stop above it
+    (large repeated real scalars with full Hermitian scalings: bounds jumping between 0.39 and
+    0.77 from one frequency to the next, on a loop whose drive angle is a repeated real scalar
+    of 8). Each pass certifies, at every frequency, the scalings of the two next to it
+    (:func:`flexsat.robust.mu`'s certificate, with its rounding allowance) and keeps any that
+    proves a smaller bound; a good scaling travels one frequency per pass.
+
+    Parameters
+    ----------
+    M : ndarray, shape (S, N, N)
+        The padded matrices (``BlockStructure.pad``) in frequency order.
+    upper : ndarray, shape (S,)
+        Their certified upper bounds on mu.
+    D, G : ndarray, shape (S, N, N)
+        The scalings that certify them (``MuBounds.D``, ``MuBounds.G``).
+    passes : int, optional
+        At most this many passes (fewer when one changes nothing).
+
+    Returns
+    -------
+    upper, D, G : ndarray
+        Never above the given bounds; each one certified by the D, G returned with it.
+    """
+    upper, D, G = upper.copy(), D.copy(), G.copy()
+    S = M.shape[0]
+    for _ in range(passes if S > 1 else 0):
+        changed = False
+        for shift in (1, -1):
+            rows = np.arange(S)[max(shift, 0) : S + min(shift, 0)]
+            source = rows - shift
+            # the neighbour's bound is the claim tried first (mu^2); failing it, the scalings'
+            # own bound at this matrix
+            with np.errstate(all="ignore"):
+                found = _certify(M[rows], D[source], G[source], upper[source] ** 2)
+            value = np.sqrt(np.maximum(found, 0.0))
+            better = value < upper[rows] * (1 - 1e-9)
+            take, given = rows[better], source[better]
+            upper[take], D[take], G[take] = value[better], D[given], G[given]
+            changed |= bool(take.size)
+        if not changed:
+            break
+    return upper, D, G
 
 
 def _pilot_peak(
