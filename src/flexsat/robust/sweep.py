@@ -147,6 +147,10 @@ def mu_response(
 ) -> MuResponse:
     """mu bounds of a system's frequency response, with the peaks refined.
 
+    After the sweep and each refinement round, every frequency's upper bound is also tried
+    with its neighbours' scalings (:func:`neighbour_polish`): the smaller certified bound is
+    kept, so a solve that stopped above the optimum is not left as a spurious peak.
+
     Parameters
     ----------
     system : control.StateSpace
