@@ -238,3 +238,27 @@ def test_plot_marks_the_critical_point():
 def test_docstring_example_runs():
     failures, _ = doctest.testmod(flexsat.robust.margin, raise_on_error=False)
     assert failures == 0
+
+
+def test_neighbour_polish_of_the_certificates_is_right_and_tighter(monkeypatch):
+    """Repeated real scalars with full Hermitian D, G, where a solve can stop above the
+    optimum: the margin with each point's bound also tried with its neighbours' certificates is
+    tighter than without (measured: lower bound 0.03488 against 0.02191, upper 0.03492 for
+    both, so the gap falls from 37 % to 0.1 %), and it is right: every closed loop of the box of
+    that size is stable (a grid of the two parameters, vertices included)."""
+    from flexsat.robust import margin as margin_module
+
+    rng = np.random.default_rng(12)
+    system = _random_loop(rng, 3, 5)
+    blocks = [[-3, 0], [-2, 0]]
+    polished = robust_stability_margin(system, blocks)
+    _assert_verified(polished, system)
+    monkeypatch.setattr(margin_module._Sweep, "_polish", lambda self, passes=8: None)
+    plain = robust_stability_margin(system, blocks)
+    lower, upper = polished.margin_bounds
+    assert lower >= 1.3 * plain.margin_bounds[0]
+    assert upper == pytest.approx(plain.margin_bounds[1]) and polished.gap <= 1e-2
+    axis = np.linspace(-1.0, 1.0, 11)
+    grid = np.array(np.meshgrid(axis, axis)).reshape(2, -1).T * lower * (1 - 1e-9)
+    deltas = [np.diag(np.r_[np.full(3, a), np.full(2, b)]) for a, b in grid]
+    assert np.all(_abscissa(system, deltas) < 0)

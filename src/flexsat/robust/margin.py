@@ -21,7 +21,8 @@ for omega over [0, inf] (or the limits given). :func:`robust_stability_margin` r
   problems, where mu is discontinuous in frequency and a grid misses the peak).
 - **lower**: 1 / beta with beta an upper bound on mu at *every* frequency of the range, not
   only on the grid. Each D-G certificate (D, G) of the grid (from :func:`flexsat.robust.mu`,
-  D regularised and the bound it proves recomputed here) proves
+  D regularised and the bound it proves recomputed here; each point's bound also tried with
+  the certificates of the points next to it in frequency, the smaller kept) proves
   M^H D M + j (G M - M^H G) - beta^2 D <= 0 on a set of whole frequency intervals, found
   exactly: the frequencies where this frequency-dependent Hermitian matrix becomes singular
   are the imaginary-axis eigenvalues of a Hamiltonian-type matrix built from the state-space
@@ -440,6 +441,37 @@ class _Sweep:
         self.covered += [[] for _ in omega]
         self.level = np.concatenate([self.level, np.zeros(omega.size)])
         self.gain = max(self.gain, float(np.max(np.linalg.norm(M, ord=2, axis=(1, 2)))))
+        self._polish()
+
+    def _polish(self, passes: int = 8) -> None:
+        """Each point's bound with its neighbours' certificates (in frequency order) where
+        they prove less there (a solve that stopped above the optimum would otherwise set the
+        level; :func:`flexsat.robust.sweep.neighbour_polish`); a point whose intervals were
+        found keeps its certificate (they were proved with it)."""
+        order = np.argsort(self.omega)
+        free = order[self.level[order] == 0]
+        if free.size == 0 or order.size < 2:
+            return
+        for _ in range(passes):
+            changed = False
+            for shift in (1, -1):
+                rows = order[max(shift, 0) : order.size + min(shift, 0)]
+                source = order[max(-shift, 0) : order.size + min(-shift, 0)]
+                keep = np.isin(rows, free)
+                rows, source = rows[keep], source[keep]
+                if rows.size == 0:
+                    continue
+                with np.errstate(all="ignore"):
+                    level = _level_of(self.M[rows], self.D[source], self.G[source])
+                proved = np.sqrt(np.maximum(level, 0.0))
+                better = np.isfinite(proved) & (proved < self.upper[rows] * (1 - 1e-9))
+                take, given = rows[better], source[better]
+                self.upper[take] = proved[better]
+                self.D[take], self.G[take] = self.D[given], self.G[given]
+                self.lower[take] = np.minimum(self.lower[take], self.upper[take])
+                changed |= bool(take.size)
+            if not changed:
+                break
 
     def cover(self, low: float, high: float, max_rounds: int) -> float:
         """The smallest level beta found such that the certificates prove mu <= beta on the
