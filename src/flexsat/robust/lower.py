@@ -658,6 +658,7 @@ def ascend(
     *,
     directions: np.ndarray | None = None,
     iterations: int = 4,
+    local: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Improve exact lower bounds of structures with real blocks by a local descent of the
     destabilising perturbation's size over its real parameters (purely real structures:
@@ -689,6 +690,11 @@ def ascend(
         neighbouring frequency's perturbation), in [-1, 1].
     iterations : int, optional
         Projected gradient steps.
+    local : bool, optional
+        Start only from ``delta``'s direction and the vertex of the box in its orthant (and
+        ``directions``): a polish of perturbations known to be near mu (within the upper
+        bound's tolerance), several times cheaper than every vertex of the box. Needs
+        ``lower`` > 0.
 
     Returns
     -------
@@ -699,13 +705,13 @@ def ascend(
     if not structure.has_real:
         return lower, delta
     if all(b.kind == "real" for b in structure.blocks):
-        return _ascend_real(M, structure, delta, lower, directions)
+        return _ascend_real(M, structure, delta, lower, directions, local=local)
     Qc = _unit_directions(delta, structure) if _closing_needs_directions(structure) else None
     parts = _Parts(M, structure, Qc)
     m = parts.m
     known = lower > 0
     size0 = np.where(known, 1 / np.where(known, lower, 1), np.inf)
-    q = _starts(delta, lower, structure, directions)
+    q = _starts(delta, lower, structure, directions, local)
     k = q.shape[0] // S
     rows = np.tile(np.arange(S), k)
     tiled = parts.take(rows)
@@ -750,19 +756,24 @@ def _starts(
     lower: np.ndarray,
     structure: BlockStructure,
     directions: np.ndarray | None,
+    local: bool = False,
 ) -> np.ndarray:
     """Starting directions q (k S, m) of the real blocks, start by start: ``delta``'s real
     values times ``lower`` (zero where none is known), the vertices of the box (all of them up
-    to ``_ALL_VERTICES`` real blocks, else the two all-equal ones), then ``directions``."""
+    to ``_ALL_VERTICES`` real blocks, else the two all-equal ones; ``local``: the one of the
+    known values' orthant), then ``directions``."""
     S = delta.shape[0]
     r0 = np.array([b.start for b in structure.blocks if b.kind == "real"])
     m = r0.size
     q_known = np.real(delta[:, r0, r0]) * lower[:, None]
+    extra = [] if directions is None else [np.clip(directions, -1.0, 1.0)]
+    if local:
+        # near the known perturbation: the vertex of its orthant only
+        return np.concatenate([q_known, np.where(q_known < 0, -1.0, 1.0), *extra])
     if m <= _ALL_VERTICES:
         vertices = np.array(np.meshgrid(*[[-1.0, 1.0]] * m, indexing="ij")).reshape(m, -1).T
     else:
         vertices = np.array([np.ones(m), -np.ones(m)])
-    extra = [] if directions is None else [np.clip(directions, -1.0, 1.0)]
     return np.concatenate([q_known, np.repeat(vertices, S, axis=0), *extra])
 
 
@@ -900,6 +911,7 @@ def _ascend_real(
     lower: np.ndarray,
     directions: np.ndarray | None,
     iterations: int = 20,
+    local: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Improve exact lower bounds of purely real structures by ascent of the real eigenvalue.
 
@@ -919,8 +931,8 @@ def _ascend_real(
     owner = np.repeat(np.arange(m), [b.size for b in blocks])
     collect = (owner[:, None] == np.arange(m)[None, :]).astype(float)
     known = lower > 0
-    q = _starts(delta, lower, structure, directions)
-    if m <= _ALL_EDGES:
+    q = _starts(delta, lower, structure, directions, local)
+    if m <= _ALL_EDGES and not local:
         # the real eigenvalue is often largest on an edge or face of the box, where some values
         # are interior: the midpoints of the edges and faces start too
         grid = np.array(np.meshgrid(*[[-1.0, 0.0, 1.0]] * m, indexing="ij")).reshape(m, -1).T

@@ -792,7 +792,14 @@ def _bounds(
     wanted = np.where(stopped, gap > _STOPPED_GAP * upper, gap > _EXACT * upper)
     rest = np.flatnonzero(wanted & (lower != ascended))
     if rest.size and structure.has_real:
-        lower[rest], delta[rest] = ascend(Ms[rest], structure, delta[rest], lower[rest])
+        # a perturbation within tol of the upper bound is near mu already: a polish of it (its
+        # own start and its orthant's vertex) instead of a search from every vertex of the box
+        close = (gap[rest] <= tol * upper[rest]) & (lower[rest] > 0)
+        for part, local in ((rest[~close], False), (rest[close], True)):
+            if part.size:
+                lower[part], delta[part] = ascend(
+                    Ms[part], structure, delta[part], lower[part], local=local
+                )
     return (upper, np.minimum(lower, upper), delta, D, G), stopped
 
 
