@@ -39,7 +39,7 @@ lower = 1 / sigma_max(Delta), never above the upper bound.
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -690,6 +690,26 @@ def _bounds(
         """Stop the unsettled ``rows`` whose bound on mu^2 ``value`` reaches the cap."""
         stopped[rows[(value <= cap[rows]) & unsettled()[rows]]] = True
 
+    # the rows whose lower bound has had the power iteration and the ascent (see lower_of)
+    refined = np.zeros(S, dtype=bool)
+
+    def lower_of(rows: np.ndarray) -> np.ndarray:
+        """The lower bounds of some rows, improved first where not done yet: the power
+        iteration from the vector read off their point, then the ascent over the real
+        parameters (the cheap part of the lower bound, done before the dearer kink stages
+        so that they can stop where the upper bound meets it)."""
+        todo = rows[~refined[rows]]
+        if todo.size:
+            low, low_delta, _ = _power_iteration(
+                Ms[todo], structure, d_osborne[todo], 2, start=vector[todo]
+            )
+            gain = low > lower[todo]
+            lower[todo[gain]], delta[todo[gain]] = low[gain], low_delta[gain]
+            if structure.has_real:
+                lower[todo], delta[todo] = ascend(Ms[todo], structure, delta[todo], lower[todo])
+            refined[todo] = True
+        return lower[rows]
+
     def solve(layout: Scalings, rows: np.ndarray, start: Frame) -> None:
         """Newton's method, then the kink stage where needed, on some rows from ``start``
         (their frame), keeping what improves on the current bound."""
@@ -702,7 +722,12 @@ def _bounds(
                 rows, local = rows[keep], local.take(np.flatnonzero(keep))
             if rows.size == 0:
                 return
-            found, found_bound, settled, found_eig = stage(Ms[rows], layout, local, tol, steps)
+            if stage is _cluster_stage:
+                found, found_bound, settled, found_eig = stage(
+                    Ms[rows], layout, local, tol, steps, functools.partial(_rows_of, lower_of, rows)
+                )
+            else:
+                found, found_bound, settled, found_eig = stage(Ms[rows], layout, local, tol, steps)
             local = found
             better = found_bound <= bound[rows]
             take = rows[better]
@@ -827,8 +852,20 @@ def _newton_stage(
     return result.frame, result.bound, settled, result.eig
 
 
+def _rows_of(
+    function: Callable[[np.ndarray], np.ndarray], rows: np.ndarray, part: np.ndarray
+) -> np.ndarray:
+    """``function`` of the rows ``rows[part]`` (a stage's local rows in the stack's)."""
+    return function(rows[part])
+
+
 def _cluster_stage(
-    M: np.ndarray, basis: Scalings, frame: Frame, tol: float, steps: int
+    M: np.ndarray,
+    basis: Scalings,
+    frame: Frame,
+    tol: float,
+    steps: int,
+    lower: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[Frame, np.ndarray, np.ndarray, None]:
     """The bound's minimum where Newton's method stopped short of it (at a kink, or where a
     near eigenvalue limits its steps): the point, its certified bound on mu^2 and whether it is
@@ -842,6 +879,10 @@ def _cluster_stage(
     (:func:`_kink_stage`) from the better point, started at a small smoothing (the point is
     near a kink already), and is settled where the dual test on the top one, two or three
     eigenvectors proves the result.
+
+    ``lower`` (local rows -> their lower bounds on mu, improved on the first call): the rows
+    that the first SQP round leaves unsettled, and those going to the smoothing, stop where
+    their bound is within tol / 2 of it (not settled by the dual test, but by the gap).
     """
     S = M.shape[0]
     best = frame.copy()
@@ -871,7 +912,7 @@ def _cluster_stage(
             eig = evaluate(M[r], c.frame)
             shown[part] = c.converged & proved(M[r], basis, c.frame, eig, c.multiplier, tol)
         settled[rows[shown]] = True
-        rows = rows[~shown]
+        rows = _unmet(rows[~shown], best_bound, lower, tol)
         if rows.size == 0 or attempt == _KINK_ROUNDS - 1:
             break
         # where the pair should split (an indefinite multiplier) or the SQP did not settle:
@@ -882,6 +923,7 @@ def _cluster_stage(
         best_bound[rows[gain]] = r.bound[gain]
         settled[rows[r.converged]] = True
         rows = rows[~r.converged]
+    rows = _unmet(rows, best_bound, lower, tol)
     if rows.size:
         found, found_bound, _, last, s = _kink_stage(
             M[rows], basis, best.take(rows), tol, steps, _SMOOTHING_KINK
@@ -900,6 +942,20 @@ def _cluster_stage(
         Y = (w / np.sum(w, axis=1, keepdims=True))[:, :, None] * np.eye(p)
         settled[rows] = proved(M[rows], basis, last, eig, Y.astype(complex), tol, best_bound[rows])
     return best, best_bound, settled, None
+
+
+def _unmet(
+    rows: np.ndarray,
+    bound: np.ndarray,
+    lower: Callable[[np.ndarray], np.ndarray] | None,
+    tol: float,
+) -> np.ndarray:
+    """The rows whose bound on mu^2 is not within tol / 2 (relative, on mu) of their lower
+    bound ``lower(rows)`` (all of them without one)."""
+    if lower is None or rows.size == 0:
+        return rows
+    upper = np.sqrt(np.maximum(bound[rows], 0.0))
+    return rows[~(upper - lower(rows) <= 0.5 * tol * upper)]
 
 
 def _kink_stage(
