@@ -723,8 +723,12 @@ def _bounds(
             if rows.size == 0:
                 return
             if stage is _cluster_stage:
+                # (only where the layout is the final one, and diagonal: with full Hermitian
+                # scalings the smoothing starts far above the lower bound, 0.1 to 10 % on the
+                # repeated class stack, and the diagonal layout before them is their start)
+                meet = functools.partial(_rows_of, lower_of, rows) if basis.diagonal else None
                 found, found_bound, settled, found_eig = stage(
-                    Ms[rows], layout, local, tol, steps, functools.partial(_rows_of, lower_of, rows)
+                    Ms[rows], layout, local, tol, steps, meet
                 )
             else:
                 found, found_bound, settled, found_eig = stage(Ms[rows], layout, local, tol, steps)
