@@ -207,6 +207,28 @@ def test_ascend_never_lowers_a_bound_and_keeps_it_exact():
     assert np.all(fresh > 0)
 
 
+@pytest.mark.parametrize(
+    "blocks", [[[-1, 0], [-1, 0], [3, 3]], [[-1, 0], [1, 1], [2, 2], [-1, 0]], [[-1, 0]] * 4]
+)
+def test_local_ascent_never_lowers_a_bound_and_stays_below_the_upper_bound(blocks):
+    # the polish from the known perturbation and its orthant's vertex only (mu's last ascent on
+    # rows within tol of the upper bound): exact, never below the bound given, never above a
+    # certified upper bound (recomputed here from mu's D and G)
+    rng = np.random.default_rng(len(blocks))
+    structure = block_structure(blocks)
+    n = structure.size
+    M = rng.normal(size=(30, n, n)) + 1j * rng.normal(size=(30, n, n))
+    M[15:] = M[15:].real + 0.05j * M[15:].imag
+    bounds = mu(M, blocks)
+    lower, delta = exact_lower_bound(M, structure)
+    known = lower > 0
+    polished, found = ascend(M[known], structure, delta[known], lower[known], local=True)
+    assert np.all(polished >= lower[known])
+    _exact(M[known], found, polished)
+    certified = _certified_upper(M, bounds.D, bounds.G)[known]
+    assert np.all(polished <= certified * (1 + 1e-7))
+
+
 def test_tracked_eigenvalue_and_its_gradient():
     """The ascent's eigenvalue tracking (Rayleigh quotient iteration, eig where it does not
     converge): the eigenvalue of diag(q) M nearest the target, as numpy's eig finds it, and its
