@@ -20,7 +20,10 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
    together. Both converge quadratically, on every structure (real, complex, repeated scalars
    with full Hermitian or diagonal scalings, full blocks). An entry is finished when its
    optimality conditions hold (then the bound is the optimal D-G bound), or when the
-   perturbation read off the optimum's eigenvector meets it (then the bound is mu).
+   perturbation read off the optimum's eigenvector meets it (then the bound is mu). With
+   diagonal scalings, the kink rows that a first SQP round leaves unsettled get the cheap
+   lower bound (power iteration, then the ascent over real parameters) before the dearer
+   rounds, and stop where the bound is within tol / 2 of it.
 2. The method of centres (:mod:`flexsat.robust.centres`) for the entries left without either,
    started from Newton's best point and, where that leaves a gap to the lower bound, from the
    Osborne balancing. The lower bounds of those entries are computed first, so that the
@@ -31,7 +34,9 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
    error. sigma_max(M) is always among them, so the bound is finite for every finite M.
 
 Lower bound: the perturbation read off the bound's top eigenvector (or the best combination of
-the top pair), and the power iteration of :mod:`flexsat.robust.lower`, started there. The bound
+the top pair), and the power iteration of :mod:`flexsat.robust.lower`, started there; with real
+blocks, the ascent over the real parameters (from every vertex of their box, or only from the
+perturbation and its orthant's vertex where it is within tol of the upper bound). The bound
 returned is the exact value of a perturbation: Delta with det(I - M Delta) = 0,
 lower = 1 / sigma_max(Delta), never above the upper bound.
 """
