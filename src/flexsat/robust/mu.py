@@ -20,7 +20,10 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
    together. Both converge quadratically, on every structure (real, complex, repeated scalars
    with full Hermitian or diagonal scalings, full blocks). An entry is finished when its
    optimality conditions hold (then the bound is the optimal D-G bound), or when the
-   perturbation read off the optimum's eigenvector meets it (then the bound is mu).
+   perturbation read off the optimum's eigenvector meets it (then the bound is mu). With
+   diagonal scalings, the kink rows that a first SQP round leaves unsettled get the cheap
+   lower bound (power iteration, then the ascent over real parameters) before the dearer
+   rounds, and stop where the bound is within tol / 2 of it.
 2. The method of centres (:mod:`flexsat.robust.centres`) for the entries left without either,
    started from Newton's best point and, where that leaves a gap to the lower bound, from the
    Osborne balancing. The lower bounds of those entries are computed first, so that the
@@ -31,7 +34,9 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
    error. sigma_max(M) is always among them, so the bound is finite for every finite M.
 
 Lower bound: the perturbation read off the bound's top eigenvector (or the best combination of
-the top pair), and the power iteration of :mod:`flexsat.robust.lower`, started there. The bound
+the top pair), and the power iteration of :mod:`flexsat.robust.lower`, started there; with real
+blocks, the ascent over the real parameters (from every vertex of their box, or only from the
+perturbation and its orthant's vertex where it is within tol of the upper bound). The bound
 returned is the exact value of a perturbation: Delta with det(I - M Delta) = 0,
 lower = 1 / sigma_max(Delta), never above the upper bound.
 """
@@ -39,7 +44,7 @@ lower = 1 / sigma_max(Delta), never above the upper bound.
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -690,6 +695,26 @@ def _bounds(
         """Stop the unsettled ``rows`` whose bound on mu^2 ``value`` reaches the cap."""
         stopped[rows[(value <= cap[rows]) & unsettled()[rows]]] = True
 
+    # the rows whose lower bound has had the power iteration and the ascent (see lower_of)
+    refined = np.zeros(S, dtype=bool)
+
+    def lower_of(rows: np.ndarray) -> np.ndarray:
+        """The lower bounds of some rows, improved first where not done yet: the power
+        iteration from the vector read off their point, then the ascent over the real
+        parameters (the cheap part of the lower bound, done before the dearer kink stages
+        so that they can stop where the upper bound meets it)."""
+        todo = rows[~refined[rows]]
+        if todo.size:
+            low, low_delta, _ = _power_iteration(
+                Ms[todo], structure, d_osborne[todo], 2, start=vector[todo]
+            )
+            gain = low > lower[todo]
+            lower[todo[gain]], delta[todo[gain]] = low[gain], low_delta[gain]
+            if structure.has_real:
+                lower[todo], delta[todo] = ascend(Ms[todo], structure, delta[todo], lower[todo])
+            refined[todo] = True
+        return lower[rows]
+
     def solve(layout: Scalings, rows: np.ndarray, start: Frame) -> None:
         """Newton's method, then the kink stage where needed, on some rows from ``start``
         (their frame), keeping what improves on the current bound."""
@@ -702,7 +727,16 @@ def _bounds(
                 rows, local = rows[keep], local.take(np.flatnonzero(keep))
             if rows.size == 0:
                 return
-            found, found_bound, settled, found_eig = stage(Ms[rows], layout, local, tol, steps)
+            if stage is _cluster_stage:
+                # (only where the layout is the final one, and diagonal: with full Hermitian
+                # scalings the smoothing starts far above the lower bound, 0.1 to 10 % on the
+                # repeated class stack, and the diagonal layout before them is their start)
+                meet = functools.partial(_rows_of, lower_of, rows) if basis.diagonal else None
+                found, found_bound, settled, found_eig = stage(
+                    Ms[rows], layout, local, tol, steps, meet
+                )
+            else:
+                found, found_bound, settled, found_eig = stage(Ms[rows], layout, local, tol, steps)
             local = found
             better = found_bound <= bound[rows]
             take = rows[better]
@@ -792,7 +826,14 @@ def _bounds(
     wanted = np.where(stopped, gap > _STOPPED_GAP * upper, gap > _EXACT * upper)
     rest = np.flatnonzero(wanted & (lower != ascended))
     if rest.size and structure.has_real:
-        lower[rest], delta[rest] = ascend(Ms[rest], structure, delta[rest], lower[rest])
+        # a perturbation within tol of the upper bound is near mu already: a polish of it (its
+        # own start and its orthant's vertex) instead of a search from every vertex of the box
+        close = (gap[rest] <= tol * upper[rest]) & (lower[rest] > 0)
+        for part, local in ((rest[~close], False), (rest[close], True)):
+            if part.size:
+                lower[part], delta[part] = ascend(
+                    Ms[part], structure, delta[part], lower[part], local=local
+                )
     return (upper, np.minimum(lower, upper), delta, D, G), stopped
 
 
@@ -820,8 +861,20 @@ def _newton_stage(
     return result.frame, result.bound, settled, result.eig
 
 
+def _rows_of(
+    function: Callable[[np.ndarray], np.ndarray], rows: np.ndarray, part: np.ndarray
+) -> np.ndarray:
+    """``function`` of the rows ``rows[part]`` (a stage's local rows in the stack's)."""
+    return function(rows[part])
+
+
 def _cluster_stage(
-    M: np.ndarray, basis: Scalings, frame: Frame, tol: float, steps: int
+    M: np.ndarray,
+    basis: Scalings,
+    frame: Frame,
+    tol: float,
+    steps: int,
+    lower: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[Frame, np.ndarray, np.ndarray, None]:
     """The bound's minimum where Newton's method stopped short of it (at a kink, or where a
     near eigenvalue limits its steps): the point, its certified bound on mu^2 and whether it is
@@ -835,6 +888,10 @@ def _cluster_stage(
     (:func:`_kink_stage`) from the better point, started at a small smoothing (the point is
     near a kink already), and is settled where the dual test on the top one, two or three
     eigenvectors proves the result.
+
+    ``lower`` (local rows -> their lower bounds on mu, improved on the first call): the rows
+    that the first SQP round leaves unsettled, and those going to the smoothing, stop where
+    their bound is within tol / 2 of it (not settled by the dual test, but by the gap).
     """
     S = M.shape[0]
     best = frame.copy()
@@ -864,7 +921,7 @@ def _cluster_stage(
             eig = evaluate(M[r], c.frame)
             shown[part] = c.converged & proved(M[r], basis, c.frame, eig, c.multiplier, tol)
         settled[rows[shown]] = True
-        rows = rows[~shown]
+        rows = _unmet(rows[~shown], best_bound, lower, tol)
         if rows.size == 0 or attempt == _KINK_ROUNDS - 1:
             break
         # where the pair should split (an indefinite multiplier) or the SQP did not settle:
@@ -875,6 +932,7 @@ def _cluster_stage(
         best_bound[rows[gain]] = r.bound[gain]
         settled[rows[r.converged]] = True
         rows = rows[~r.converged]
+    rows = _unmet(rows, best_bound, lower, tol)
     if rows.size:
         found, found_bound, _, last, s = _kink_stage(
             M[rows], basis, best.take(rows), tol, steps, _SMOOTHING_KINK
@@ -893,6 +951,20 @@ def _cluster_stage(
         Y = (w / np.sum(w, axis=1, keepdims=True))[:, :, None] * np.eye(p)
         settled[rows] = proved(M[rows], basis, last, eig, Y.astype(complex), tol, best_bound[rows])
     return best, best_bound, settled, None
+
+
+def _unmet(
+    rows: np.ndarray,
+    bound: np.ndarray,
+    lower: Callable[[np.ndarray], np.ndarray] | None,
+    tol: float,
+) -> np.ndarray:
+    """The rows whose bound on mu^2 is not within tol / 2 (relative, on mu) of their lower
+    bound ``lower(rows)`` (all of them without one)."""
+    if lower is None or rows.size == 0:
+        return rows
+    upper = np.sqrt(np.maximum(bound[rows], 0.0))
+    return rows[~(upper - lower(rows) <= 0.5 * tol * upper)]
 
 
 def _kink_stage(
