@@ -32,7 +32,14 @@ if TYPE_CHECKING:
 
     from flexsat.spacecraft import Spacecraft
 
-__all__ = ["LABELS", "AxisMode", "ComparedDesign", "DesignComparison", "compare_designs"]
+__all__ = [
+    "LABELS",
+    "AxisMode",
+    "ComparedDesign",
+    "DesignComparison",
+    "by_frequency",
+    "compare_designs",
+]
 
 LABELS: Mapping[str, str] = {
     "ea": "EA",

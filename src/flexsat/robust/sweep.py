@@ -22,7 +22,13 @@ from flexsat.robust.crossings import real_scalar_crossings
 from flexsat.robust.lft import closed_loop_matrix
 from flexsat.robust.mu import MuBounds, _certify, mu, power_lower_bound
 
-__all__ = ["MuResponse", "critical_eigenvalue", "frequency_response", "mu_response"]
+__all__ = [
+    "MuResponse",
+    "critical_eigenvalue",
+    "frequency_response",
+    "mu_response",
+    "neighbour_polish",
+]
 
 # frequencies per call of mu (a progress report after each); the stack's warm start
 # interpolates along each batch
