@@ -218,6 +218,37 @@ def test_the_command_writes_its_files(tmp_path):
     assert (out / "pareto.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_the_config_written_reads_the_modal_data_files_of_the_original(tmp_path):
+    """A config whose appendage's modes are in a file beside it (examples/modal_antenna.toml's
+    antenna_modes.csv): DIR, elsewhere, gets a config.toml that names that file from DIR (the
+    copied text named it relative to the original's folder, so loading it failed after the
+    whole search), and reads the same modes."""
+    import shutil
+
+    source = tmp_path / "spacecraft"
+    source.mkdir()
+    shutil.copy(EXAMPLES / "antenna_modes.csv", source)
+    config = source / "modal_antenna.toml"
+    config.write_text(
+        (EXAMPLES / "modal_antenna.toml").read_text()
+        + "\n[requirements]\nroll = { settling_time = 100.0, overshoot = 0.05 }\n"
+    )
+    out = tmp_path / "results" / "tuned"
+    out.parent.mkdir()
+    done = _flexsat(
+        "tune", str(config), "--out", str(out), "--max-candidates", "1", "--no-report", "--json",
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    written = (out / "config.toml").read_text()
+    assert 'modal_data = "../../spacecraft/antenna_modes.csv"' in written
+    original = studies.load(config).config.params.appendages
+    moved = studies.load(out / "config.toml").config.params.appendages
+    assert [a.name for a in moved] == [a.name for a in original]
+    for a, b in zip(moved, original, strict=True):
+        assert np.array_equal(a.frequencies, b.frequencies)
+        assert np.array_equal(a.participation, b.participation)
+
+
 def test_design_toml_gives_the_options_back():
     paper = studies.load(EXAMPLES / "paper.toml")
     text = design_toml(paper.design, "a comment")

@@ -100,7 +100,9 @@ def _write(result: Any, study: Any, folder: Path, report: bool) -> tuple[list[st
     design = design_toml(result.design_options, comment)
     (folder / "design.toml").write_text(design)
     config = folder / "config.toml"
-    config.write_text(tuned_config(study.source.read_text(), design))
+    # the config's relative paths (modal data files) are relative to its own folder
+    text = tuned_config(study.source.read_text(), design, study.source.parent, folder)
+    config.write_text(text)
     tuned = load(config)
     # the written config gives back the design that was checked (no silent change on the way)
     if tuned.design != result.design_options:

@@ -7,6 +7,7 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from flexsat.names import AXES
@@ -415,7 +416,9 @@ class TuneResult:
 _HEADER = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]?\s*(#.*)?$")
 
 
-def tuned_config(text: str, design: str) -> str:
+def tuned_config(
+    text: str, design: str, source: Path | None = None, destination: Path | None = None
+) -> str:
     """A config's text with its ``[design]`` tables (``[design]``, ``[design.*]``) replaced.
 
     Parameters
@@ -424,12 +427,19 @@ def tuned_config(text: str, design: str) -> str:
         The config file's TOML.
     design : str
         The new ``[design]`` section (:func:`design_toml`), appended at the end.
+    source, destination : pathlib.Path, optional
+        The folders of the config read and of the one written: the files the config names
+        relative to its own folder (``[[appendages]] modal_data``) are then named relative to
+        ``destination``, so that the written config reads the same files.
 
     Returns
     -------
     str
-        Every other line of ``text`` as it was (comments included), then ``design``.
+        Every other line of ``text`` as it was (comments included, the relative paths moved),
+        then ``design``.
     """
+    if source is not None and destination is not None:
+        text = _moved_paths(text, source, destination)
     kept, inside = [], False
     for line in text.splitlines():
         header = _HEADER.match(line)
@@ -439,3 +449,26 @@ def tuned_config(text: str, design: str) -> str:
         if not inside:
             kept.append(line)
     return "\n".join(kept).rstrip() + "\n\n" + design
+
+
+def _moved_paths(text: str, source: Path, destination: Path) -> str:
+    """``text`` with each relative ``modal_data`` path (as ``[[appendages]]`` give it, in a
+    table or an inline table) rewritten from ``source``'s folder to ``destination``'s."""
+    import os
+    import tomllib
+
+    appendages = tomllib.loads(text).get("appendages", [])
+    names = {
+        entry["modal_data"]
+        for entry in appendages
+        if isinstance(entry, dict) and isinstance(entry.get("modal_data"), str)
+    }
+    for name in sorted(names):
+        if Path(name).is_absolute():
+            continue
+        moved = Path(os.path.relpath((source / name).resolve(), destination.resolve())).as_posix()
+        pattern = re.compile(r"(\bmodal_data\s*=\s*)([\"'])" + re.escape(name) + r"\2")
+        text = pattern.sub(
+            lambda m, moved=moved: f"{m.group(1)}{m.group(2)}{moved}{m.group(2)}", text
+        )
+    return text
