@@ -265,3 +265,24 @@ def test_real_part_closing_the_loop_exactly_is_not_a_crash():
     assert np.linalg.norm(delta, 2) == pytest.approx(1 / bounds.lower, rel=1e-9)
     assert np.linalg.svd(np.eye(3) - M @ delta, compute_uv=False)[-1] <= 1e-12 * np.abs(M).max()
     assert bounds.lower <= bounds.upper <= bounds.lower * (1 + 1e-6)
+
+
+def test_full_hermitian_scalings_are_never_looser_than_diagonal_ones():
+    """Full Hermitian D, G on repeated real scalars contain the diagonal ones, so their bound
+    can only be smaller. A user's loop with a solar-array drive angle (a repeated real scalar of
+    8 beside one of 2, M(j 26.4687 rad/s) of its robust-stability channels, stored): the full
+    solve stopped at 1.290 where the diagonal one proves 0.993 (its centres, from the diagonal
+    layout's point, are now among the full solve's candidates). Both certified: each bound
+    passes the LMI with its own D, G (numpy's eigvalsh)."""
+    from pathlib import Path
+
+    M = np.load(Path(__file__).resolve().parents[1] / "data" / "mu" / "drive_angle_rs_26.4687.npy")
+    blocks = [[-2, 0], [-8, 0]]
+    full, diagonal = mu(M, blocks), mu(M, blocks, scalings="diagonal")
+    assert float(full.upper) <= float(diagonal.upper) * (1 + 1e-9)
+    assert float(diagonal.upper) == pytest.approx(0.99276, rel=1e-3)
+    for bounds in (full, diagonal):
+        beta = float(bounds.upper) * (1 + 1e-7)
+        F = M.conj().T @ bounds.D @ M + 1j * (bounds.G @ M - M.conj().T @ bounds.G)
+        top = np.linalg.eigvalsh((F + F.conj().T) / 2 - beta**2 * bounds.D)[-1]
+        assert top <= 1e-9 * np.linalg.norm(bounds.D, 2)

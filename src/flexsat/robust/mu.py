@@ -759,6 +759,8 @@ def _bounds(
             frame = frame_from(*frame.matrices(), basis)
             trusted[:] = False
         solve(layout, np.arange(S), frame.copy())
+        if layout is first and not basis.diagonal:
+            diagonal_frame = frame.copy()
         if basis.diagonal and S >= 4 * _COARSE:
             # the rows that a start interpolated along the stack left unsettled, again from
             # their own balancing (a matrix's bounds should not depend on its neighbours; with
@@ -818,6 +820,21 @@ def _bounds(
             rows = rows[(reached - lower[rows] > tol * reached) & ~stopped[rows]]
             if rows.size == 0:
                 break
+        if rows.size and not basis.diagonal:
+            # and the centres among diagonal scalings, from the diagonal layout's point: with
+            # a large repeated real scalar the full ones can stop far above the optimum
+            # (approached as D becomes singular), even above the diagonal optimum (a drive
+            # angle's 8 x 8 block: 1.29 where the diagonal scalings prove 0.993)
+            at = diagonal_frame.take(rows)
+            g0 = first.g_coordinates(_as_matrix(at.Gh))
+            found, Dc, Gc = minimise_by_centres(
+                balanced(Ms[rows], at), first, g0, lower[rows], tol, max_iterations
+            )
+            D, G = identity.copy(), np.zeros_like(Ms)
+            D[rows], G[rows] = _composed(at, Dc, Gc)
+            claimed = np.full(S, np.inf)
+            claimed[rows] = found
+            candidates.append((D, G, claimed))
     upper, D, G = _best_certified(Ms, candidates)
     # where a gap is left with real blocks: descent over the perturbation's real parameters
     # (where it has not run from the same bound)
