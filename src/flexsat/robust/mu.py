@@ -798,6 +798,22 @@ def _bounds(
         # trap for the centres: with a D parameter near its floor they stalled 0.5 % above
         # the optimum that they reach from the balancing), the second one only where the
         # first leaves a gap to the lower bound (its bound certified first)
+
+        def by_centres(
+            layout: Scalings, at: Frame, g0: np.ndarray, rows: np.ndarray
+        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """The method of centres on ``rows`` from frame ``at``: its point joins the
+            candidates; returns the bound it claims and its D, G."""
+            found, Dc, Gc = minimise_by_centres(
+                balanced(Ms[rows], at), layout, g0, lower[rows], tol, max_iterations
+            )
+            D, G = identity.copy(), np.zeros_like(Ms)
+            D[rows], G[rows] = _composed(at, Dc, Gc)
+            claimed = np.full(S, np.inf)
+            claimed[rows] = found
+            candidates.append((D, G, claimed))
+            return found, D, G
+
         rows = hard
         for k in range(2):
             if k == 0:
@@ -806,14 +822,7 @@ def _bounds(
             else:
                 at = _frame_of_block_scalings(d_osborne[rows], basis)
                 g0 = np.zeros((rows.size, basis.n_g))
-            found, Dc, Gc = minimise_by_centres(
-                balanced(Ms[rows], at), basis, g0, lower[rows], tol, max_iterations
-            )
-            D, G = identity.copy(), np.zeros_like(Ms)
-            D[rows], G[rows] = _composed(at, Dc, Gc)
-            claimed = np.full(S, np.inf)
-            claimed[rows] = found
-            candidates.append((D, G, claimed))
+            found, D, G = by_centres(basis, at, g0, rows)
             proof = _certify(Ms[rows], D[rows], G[rows], found)
             reached = np.sqrt(np.maximum(proof, 0.0))
             stopped[rows[proof <= cap[rows]]] = True
@@ -826,15 +835,7 @@ def _bounds(
             # (approached as D becomes singular), even above the diagonal optimum (a drive
             # angle's 8 x 8 block: 1.29 where the diagonal scalings prove 0.993)
             at = diagonal_frame.take(rows)
-            g0 = first.g_coordinates(_as_matrix(at.Gh))
-            found, Dc, Gc = minimise_by_centres(
-                balanced(Ms[rows], at), first, g0, lower[rows], tol, max_iterations
-            )
-            D, G = identity.copy(), np.zeros_like(Ms)
-            D[rows], G[rows] = _composed(at, Dc, Gc)
-            claimed = np.full(S, np.inf)
-            claimed[rows] = found
-            candidates.append((D, G, claimed))
+            by_centres(first, at, first.g_coordinates(_as_matrix(at.Gh)), rows)
     upper, D, G = _best_certified(Ms, candidates)
     # where a gap is left with real blocks: descent over the perturbation's real parameters
     # (where it has not run from the same bound)
