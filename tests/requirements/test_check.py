@@ -318,6 +318,7 @@ def test_the_verdict_fails_when_one_checked_requirement_fails():
         "unit": "s",
     }
     table = verdict.table()
-    assert table.splitlines()[0] == "requirements: FAIL"
+    # max_mu_rs is not checked without a mu-analysis: the headline counts what was
+    assert table.splitlines()[0] == "requirements: FAIL (2 of 3 checked)"
     assert "roll.settling_time" in table and "-28 s" in table and "FAIL" in table
     assert verdict.summary() == "1 requirement not met: roll.settling_time 40 s (target 12 s)"

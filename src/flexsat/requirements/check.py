@@ -232,6 +232,10 @@ class Verdict:
     def table(self) -> str:
         """The requirements as a text table, one line each."""
         status = {True: "pass", False: "FAIL", None: "-"}[self.passed]
+        checked = sum(r.passed is not None for r in self.requirements)
+        if checked < len(self.requirements):
+            # a pass of what this command could check is not a pass of the rest
+            status += f" ({checked} of {len(self.requirements)} checked)"
         lines = [f"requirements: {status}"]
         head = ("requirement", "target", "achieved", "margin", "", "checked on")
         rows = [
