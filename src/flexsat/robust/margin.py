@@ -51,6 +51,7 @@ from flexsat.robust.lft import closed_loop_matrix
 from flexsat.robust.lower import exact_lower_bound
 from flexsat.robust.mu import MuBounds, mu
 from flexsat.robust.scalings import hermitian
+from flexsat.robust.sweep import neighbour_polish
 
 __all__ = ["MarginError", "StabilityMargin", "robust_stability_margin"]
 
@@ -443,35 +444,21 @@ class _Sweep:
         self.gain = max(self.gain, float(np.max(np.linalg.norm(M, ord=2, axis=(1, 2)))))
         self._polish()
 
-    def _polish(self, passes: int = 8) -> None:
+    def _polish(self) -> None:
         """Each point's bound with its neighbours' certificates (in frequency order) where
         they prove less there (a solve that stopped above the optimum would otherwise set the
-        level; :func:`flexsat.robust.sweep.neighbour_polish`); a point whose intervals were
-        found keeps its certificate (they were proved with it)."""
+        level; :func:`flexsat.robust.sweep.neighbour_polish`, with this module's level); a point
+        whose intervals were found keeps its certificate (they were proved with it)."""
         order = np.argsort(self.omega)
-        free = order[self.level[order] == 0]
-        if free.size == 0 or order.size < 2:
-            return
-        for _ in range(passes):
-            changed = False
-            for shift in (1, -1):
-                rows = order[max(shift, 0) : order.size + min(shift, 0)]
-                source = order[max(-shift, 0) : order.size + min(-shift, 0)]
-                keep = np.isin(rows, free)
-                rows, source = rows[keep], source[keep]
-                if rows.size == 0:
-                    continue
-                with np.errstate(all="ignore"):
-                    level = _level_of(self.M[rows], self.D[source], self.G[source])
-                proved = np.sqrt(np.maximum(level, 0.0))
-                better = np.isfinite(proved) & (proved < self.upper[rows] * (1 - 1e-9))
-                take, given = rows[better], source[better]
-                self.upper[take] = proved[better]
-                self.D[take], self.G[take] = self.D[given], self.G[given]
-                self.lower[take] = np.minimum(self.lower[take], self.upper[take])
-                changed |= bool(take.size)
-            if not changed:
-                break
+        self.upper[order], self.D[order], self.G[order] = neighbour_polish(
+            self.M[order],
+            self.upper[order],
+            self.D[order],
+            self.G[order],
+            prove=lambda M, D, G, claim: np.sqrt(np.maximum(_level_of(M, D, G), 0.0)),
+            fixed=self.level[order] != 0,
+        )
+        self.lower = np.minimum(self.lower, self.upper)
 
     def cover(self, low: float, high: float, max_rounds: int) -> float:
         """The smallest level beta found such that the certificates prove mu <= beta on the

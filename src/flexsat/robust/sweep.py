@@ -235,18 +235,18 @@ def mu_response(
     # the best lower bound on the peak known so far (stop_fraction: the thresholds' base)
     known = [0.0]
 
-    def bounds_at(points: np.ndarray, done: int, total: int) -> MuBounds:
-        """mu at some frequencies, in batches of _CHUNK so that progress can be reported."""
-        M = frequency_response(system, points)
+    def bounds_at(M: np.ndarray, done: int, total: int) -> MuBounds:
+        """mu of the response M at some frequencies, in batches of _CHUNK so that progress can
+        be reported."""
         parts = []
-        for start in range(0, len(points), _CHUNK):
+        for start in range(0, len(M), _CHUNK):
             stop = stop_fraction * known[0] if stop_fraction else None
             part = mu(
                 M[start : start + _CHUNK], blocks, tol=tol, scalings=scalings, stop_below=stop
             )
             known[0] = max(known[0], float(np.max(part.lower)))
             parts.append(part)
-            report(done + min(start + _CHUNK, len(points)), total)
+            report(done + min(start + _CHUNK, len(M)), total)
         return MuBounds(
             *(np.concatenate([getattr(p, n) for p in parts]) for n in _FIELDS),
             structure=parts[0].structure,
@@ -256,16 +256,18 @@ def mu_response(
 
     if stop_fraction:
         known[0] = _pilot_peak(system, blocks, omega, peak_rtol, n_peaks)
-    bounds = bounds_at(omega, 0, omega.size)
+    response = frequency_response(system, omega)
+    bounds = bounds_at(response, 0, omega.size)
     upper, lower, pert = bounds.upper, bounds.lower, bounds.perturbation
     D, G, stopped = bounds.D, bounds.G, bounds.stopped
-    padded = bounds.structure.pad(frequency_response(system, omega).astype(complex))
+    padded = bounds.structure.pad(response.astype(complex))
     upper, D, G = neighbour_polish(padded, upper, D, G)
     for _ in range(max_rounds if refine else 0):
         new = _refinement_points(omega, upper, peak_rtol, n_peaks, stopped)
         if new.size == 0:
             break
-        more = bounds_at(new, omega.size, omega.size + new.size)
+        response = frequency_response(system, new)
+        more = bounds_at(response, omega.size, omega.size + new.size)
         omega = np.concatenate([omega, new])
         order = np.argsort(omega)
         omega = omega[order]
@@ -275,14 +277,20 @@ def mu_response(
         stopped = np.concatenate([stopped, more.stopped])[order]
         D = np.concatenate([D, more.D])[order]
         G = np.concatenate([G, more.G])[order]
-        extra = bounds.structure.pad(frequency_response(system, new).astype(complex))
-        padded = np.concatenate([padded, extra])[order]
+        padded = np.concatenate([padded, bounds.structure.pad(response.astype(complex))])[order]
         upper, D, G = neighbour_polish(padded, upper, D, G)
     return MuResponse(omega, upper, np.minimum(lower, upper), pert, bounds.structure, stopped)
 
 
 def neighbour_polish(
-    M: np.ndarray, upper: np.ndarray, D: np.ndarray, G: np.ndarray, passes: int = _POLISH_PASSES
+    M: np.ndarray,
+    upper: np.ndarray,
+    D: np.ndarray,
+    G: np.ndarray,
+    passes: int = _POLISH_PASSES,
+    *,
+    prove: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None,
+    fixed: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Upper bounds along a frequency stack lowered where a neighbour's scalings prove less.
 
@@ -303,6 +311,13 @@ def neighbour_polish(
         The scalings that certify them (``MuBounds.D``, ``MuBounds.G``).
     passes : int, optional
         At most this many passes (fewer when one changes nothing).
+    prove : callable, optional
+        ``prove(M, D, G, claim)``: the upper bound on mu that scalings D, G prove for the
+        matrices M (stacks of the rows tried), ``claim`` the neighbour's bound (a value to try
+        first); inf or nan where they prove nothing. Default: :func:`flexsat.robust.mu`'s
+        certificate, with its rounding allowance.
+    fixed : ndarray of bool, shape (S,), optional
+        Rows whose certificate must stay (their bound is still offered to the others).
 
     Returns
     -------
@@ -311,23 +326,31 @@ def neighbour_polish(
     """
     upper, D, G = upper.copy(), D.copy(), G.copy()
     S = M.shape[0]
-    for _ in range(passes if S > 1 else 0):
+    prove = prove or _certified_bound
+    free = np.ones(S, dtype=bool) if fixed is None else ~np.asarray(fixed, dtype=bool)
+    for _ in range(passes if S > 1 and free.any() else 0):
         changed = False
         for shift in (1, -1):
             rows = np.arange(S)[max(shift, 0) : S + min(shift, 0)]
+            rows = rows[free[rows]]
             source = rows - shift
-            # the neighbour's bound is the claim tried first (mu^2); failing it, the scalings'
-            # own bound at this matrix
+            if rows.size == 0:
+                continue
             with np.errstate(all="ignore"):
-                found = _certify(M[rows], D[source], G[source], upper[source] ** 2)
-            value = np.sqrt(np.maximum(found, 0.0))
-            better = value < upper[rows] * (1 - 1e-9)
+                value = prove(M[rows], D[source], G[source], upper[source])
+            better = np.isfinite(value) & (value < upper[rows] * (1 - 1e-9))
             take, given = rows[better], source[better]
             upper[take], D[take], G[take] = value[better], D[given], G[given]
             changed |= bool(take.size)
         if not changed:
             break
     return upper, D, G
+
+
+def _certified_bound(M: np.ndarray, D: np.ndarray, G: np.ndarray, claim: np.ndarray) -> np.ndarray:
+    """The bound on mu that D, G prove for M by :func:`flexsat.robust.mu`'s certificate, the
+    claim (on mu) tried first; failing it, the scalings' own bound at M."""
+    return np.sqrt(np.maximum(_certify(M, D, G, claim**2), 0.0))
 
 
 def _pilot_peak(
