@@ -385,13 +385,7 @@ class StudyResults:
                 for key, d in self.comparison.designs.items()
             },
             "mu_peaks": {
-                key: None
-                if isinstance(mu, NotComputed)
-                # RS: the margin's certified bound where it is below the grid's
-                else mu.robust_stability_peak
-                if key == "robust_stability"
-                else getattr(mu, key).peak_upper
-                for key in keys
+                key: None if isinstance(mu, NotComputed) else mu.peak_upper(key) for key in keys
             },
             "robust_stability_margin": None
             if isinstance(mu, NotComputed)

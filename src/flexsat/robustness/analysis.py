@@ -143,6 +143,22 @@ class RobustnessStudy:
         certified = float(self.stability_margin.mu_peak_bound)
         return min(grid, certified) if np.isfinite(certified) else grid
 
+    def peak_upper(self, sweep: str) -> float:
+        """Upper bound on the peak of one sweep.
+
+        Parameters
+        ----------
+        sweep : {"robust_stability", "nominal_performance", "robust_performance"}
+            Robust stability: :attr:`robust_stability_peak`; the others: their grid's.
+
+        Returns
+        -------
+        float
+        """
+        if sweep == "robust_stability":
+            return self.robust_stability_peak
+        return getattr(self, sweep).peak_upper
+
     @property
     def worst_delta(self) -> dict[str, float]:
         """Normalised values (1: the edge of the range) of the destabilising perturbation."""

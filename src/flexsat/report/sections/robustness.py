@@ -245,9 +245,7 @@ def robustness_section(
                 *(
                     None
                     if isinstance(comparison[k], NotComputed)
-                    else comparison[k].robust_stability_peak
-                    if key == "robust_stability"
-                    else getattr(comparison[k], key).peak_upper
+                    else comparison[k].peak_upper(key)
                     for k in keys
                 ),
             )
