@@ -284,5 +284,5 @@ def test_full_hermitian_scalings_are_never_looser_than_diagonal_ones():
     for bounds in (full, diagonal):
         beta = float(bounds.upper) * (1 + 1e-7)
         F = M.conj().T @ bounds.D @ M + 1j * (bounds.G @ M - M.conj().T @ bounds.G)
-        top = np.linalg.eigvalsh((F + F.conj().T) / 2 - beta**2 * bounds.D)[-1]
+        top = _hermitian_max_eig(F - beta**2 * bounds.D)
         assert top <= 1e-9 * np.linalg.norm(bounds.D, 2)

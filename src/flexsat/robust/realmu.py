@@ -152,6 +152,12 @@ def _no_zero_anywhere(coef: np.ndarray, mag: np.ndarray, k: int) -> np.ndarray:
     return proved
 
 
+@functools.cache
+def _subsets(k: int) -> tuple[tuple[int, tuple[int, ...]], ...]:
+    """Each non-empty subset of k indices as (its bit mask, its indices in order)."""
+    return tuple((mask, tuple(i for i in range(k) if mask >> i & 1)) for mask in range(1, 1 << k))
+
+
 def coefficients(M: np.ndarray) -> np.ndarray:
     """The coefficients of f(delta) = det(I - M diag(delta)), multilinear in delta.
 
@@ -169,9 +175,8 @@ def coefficients(M: np.ndarray) -> np.ndarray:
     S, k, _ = M.shape
     coef = np.zeros((S, 1 << k), complex)
     coef[:, 0] = 1.0
-    for mask in range(1, 1 << k):
-        idx = [i for i in range(k) if mask >> i & 1]
-        sub = M[:, idx][:, :, idx]
+    for mask, idx in _subsets(k):
+        sub = M[:, list(idx)][:, :, list(idx)]
         coef[:, mask] = (-1) ** len(idx) * np.linalg.det(sub)
     return coef
 
@@ -195,8 +200,7 @@ def magnitudes(M: np.ndarray) -> np.ndarray:
     S, k, _ = M.shape
     A = np.abs(M)
     mag = np.ones((S, 1 << k))
-    for mask in range(1, 1 << k):
-        idx = [i for i in range(k) if mask >> i & 1]
+    for mask, idx in _subsets(k):
         total = np.zeros(S)
         for perm in itertools.permutations(idx):
             term = np.ones(S)
