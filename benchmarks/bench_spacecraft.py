@@ -8,7 +8,9 @@ antenna; ``--config examples/eo-modal.toml``: modal arrays and antenna, no beam 
 1. open-loop eigenvalues of B sampled models. flexsat: ``spacecraft.matrices`` (all samples at
    once) -> ``state_space`` -> ``numpy.linalg.eigvals`` on the stack. Competitor: one model per
    sample, the way a script does it with python-control: ``build(perturb(...))``,
-   ``control.ss(A, B, C, D).poles()``.
+   ``control.ss(A, B, C, D).poles()``. Also timed: ``eigvals`` alone on the stacked state
+   matrices, and the ceiling it sets (competitor / eigvals alone: the ratio that any method
+   computing the spectrum with LAPACK's eigenvalue routine could reach with free assembly).
 2. nonlinear state derivatives of B sampled models at B states. flexsat: one
    ``nonlinear_dynamics`` call on ``batch_arrays``. Competitor: ``Spacecraft.dynamics`` sample by
    sample (the same equations, one model at a time).
@@ -83,6 +85,11 @@ def main(argv: list[str] | None = None) -> int:
         a, _ = spacecraft.state_space(spacecraft.matrices(params, samples))
         return np.linalg.eigvals(a)
 
+    stacked_a, _ = spacecraft.state_space(spacecraft.matrices(params, samples))
+
+    def eigenvalues_only() -> np.ndarray:
+        return np.linalg.eigvals(stacked_a)
+
     def python_control_spectra() -> list[np.ndarray]:
         poles = []
         for change in singles:
@@ -105,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
 
     per_sample = {
         "spectra_flexsat": median_seconds(batched_spectra, args.repeats) / args.samples,
+        "spectra_eigvals_only": median_seconds(eigenvalues_only, args.repeats) / args.samples,
         "spectra_python_control": median_seconds(python_control_spectra, args.repeats) / slice_size,
         "dynamics_flexsat": median_seconds(batched_dynamics, args.repeats) / args.samples,
         "dynamics_one_by_one": median_seconds(one_by_one_dynamics, args.repeats) / slice_size,
@@ -115,6 +123,11 @@ def main(argv: list[str] | None = None) -> int:
         "microseconds_per_sample": {k: v * 1e6 for k, v in per_sample.items()},
         "spectra_per_minute_flexsat": 60 / per_sample["spectra_flexsat"],
         "spectra_speedup": per_sample["spectra_python_control"] / per_sample["spectra_flexsat"],
+        # what any method that calls LAPACK's eigenvalue routine on the 2 nq x 2 nq state
+        # matrix can reach against the competitor, which calls it too (assembly for free)
+        "spectra_speedup_ceiling": (
+            per_sample["spectra_python_control"] / per_sample["spectra_eigvals_only"]
+        ),
         "dynamics_speedup": per_sample["dynamics_one_by_one"] / per_sample["dynamics_flexsat"],
     }
     if args.json:
@@ -129,6 +142,10 @@ def main(argv: list[str] | None = None) -> int:
         f"{result['spectra_per_minute_flexsat']:,.0f}"
     )
     print(f"  speed-up, spectra vs python-control per sample: {result['spectra_speedup']:.0f}x")
+    print(
+        f"  ceiling with LAPACK's eigvals on the state matrix (assembly free): "
+        f"{result['spectra_speedup_ceiling']:.1f}x"
+    )
     print(f"  speed-up, dynamics vs one model at a time:     {result['dynamics_speedup']:.0f}x")
     return 0
 
