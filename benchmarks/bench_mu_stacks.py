@@ -6,6 +6,8 @@
 Prints one JSON line per stack: {"stack", "blocks", "flexsat_s", "ab13md_s", "ratio",
 "max_rel_above_ab13md", "median_gap", "exact"} (the largest (upper - AB13MD) / AB13MD where
 AB13MD's bound is positive; ``exact``: the matrices whose mu was computed, not bounded).
+The ``real_pair`` stack (two real parameters repeated 2 and 3 times) also prints
+"median_ab13md_over_upper": how far AB13MD's bound, of the split structure, lies above mu.
 """
 
 from __future__ import annotations
@@ -28,6 +30,10 @@ def main() -> None:
     stacks = {cls: mu_classes.class_stack(cls) for cls in mu_classes.CLASSES}
     omega = np.logspace(-1, 2, 1000)
     stacks["today"] = (bench_mu.BLOCKS, frequency_response(bench_mu.flexible_system(), omega))
+    # two real parameters repeated 2 and 3 times (mu exact, flexsat.robust.realpair); AB13MD
+    # takes them as five independent real scalars (a larger set: its bound is of that)
+    pair = [[-2, 0], [-3, 0]]
+    stacks["real_pair"] = (pair, mu_classes.damped_stack(mu_classes.shape_of(pair), omega, 7))
     for name, (blocks, stack) in stacks.items():
         mu(stack, blocks)  # warm-up: imports, caches
         ours, theirs = [], []
@@ -50,6 +56,10 @@ def main() -> None:
             "median_gap": float(np.median(bounds.gap)),
             "exact": int(np.sum(bounds.exact)),
         }
+        if name == "real_pair":
+            row["median_ab13md_over_upper"] = float(
+                np.median(reference[positive] / np.maximum(bounds.upper[positive], 1e-300))
+            )
         print(json.dumps(row), flush=True)
 
 

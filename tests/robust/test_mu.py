@@ -278,7 +278,9 @@ def test_full_hermitian_scalings_are_never_looser_than_diagonal_ones():
 
     M = np.load(Path(__file__).resolve().parents[1] / "data" / "mu" / "drive_angle_rs_26.4687.npy")
     blocks = [[-2, 0], [-8, 0]]
-    full, diagonal = mu(M, blocks), mu(M, blocks, scalings="diagonal")
+    # (the D-G solver: with eigenvalues=True this structure takes the exact path, realpair)
+    full = mu(M, blocks, eigenvalues=False)
+    diagonal = mu(M, blocks, scalings="diagonal", eigenvalues=False)
     assert float(full.upper) <= float(diagonal.upper) * (1 + 1e-9)
     assert float(diagonal.upper) == pytest.approx(0.99276, rel=1e-3)
     for bounds in (full, diagonal):

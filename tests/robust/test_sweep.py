@@ -154,7 +154,7 @@ def test_neighbour_polish_of_a_repeated_real_stack_is_certified_and_not_above_th
 
     blocks = [[-3, 0], [-2, 0]]
     M = _damped_stack((5, 5), np.logspace(-1, 1.5, 60), seed=4)
-    bounds = mu(M, blocks)
+    bounds = mu(M, blocks, eigenvalues=False)  # the D-G solver (not realpair's exact path)
     padded = block_structure(blocks, M.shape[-2:]).pad(M.astype(complex))
     polished, Dp, Gp = neighbour_polish(padded, bounds.upper, bounds.D, bounds.G)
     assert np.all(polished <= bounds.upper)

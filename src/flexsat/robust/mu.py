@@ -65,6 +65,9 @@ from flexsat.robust.newton import (
     top_pair,
 )
 from flexsat.robust.realmu import real_scalar_mu
+from flexsat.robust.realpair import MAX_SIZE as _PAIR_MAX_SIZE
+from flexsat.robust.realpair import NEGLIGIBLE as _PAIR_NEGLIGIBLE
+from flexsat.robust.realpair import real_pair_mu
 from flexsat.robust.scalings import Scalings, hermitian
 
 __all__ = ["MuBounds", "mu", "power_lower_bound"]
@@ -148,7 +151,11 @@ class MuBounds:
         then mu to the rounding allowance of the eigenvalues), or, for two or three real
         scalars, proved by excluding the zeros of det(I - M Delta) from the cube of radius
         (1 - m) / lower (:mod:`flexsat.robust.realmu`; ``upper = lower / (1 - m)``, m = 1e-9,
-        or tol / 10 where the tighter proof fails and the D-G bound is not below it).
+        or tol / 10 where the tighter proof fails and the D-G bound is not below it); for two
+        real parameters with repetition, the same with polynomials (:mod:`realpair`), or,
+        where no zero is found near, ``upper`` = 1 / rho for the largest square of side 2 rho
+        proved free of zeros where that is below the D-G bound (``lower`` is then the D-G
+        solver's, and may be far below), or at most ||M||_F / 256 without a D-G solve.
         Or mu = 0 from M's zero pattern (M Delta nilpotent for every Delta, see Notes).
         Such a proof is not ``D`` and ``G``'s (D = I, G = 0 there, which prove only
         sigma_max(M)). False elsewhere.
@@ -209,7 +216,8 @@ def mu(
         faster for large repetitions).
     eigenvalues : bool, optional
         For a structure of one repeated scalar block, read mu off the eigenvalues of M, and
-        for two or three real scalars compute it exactly, and take mu = 0 where M's zero
+        for two or three real scalars, or two real parameters of any repetition, compute it
+        exactly, and take mu = 0 where M's zero
         pattern makes M Delta nilpotent (default; see Notes). False: the D-G
         bound for every structure, for callers that need D-G certificates
         (:func:`flexsat.robust.robust_stability_margin` covers frequency intervals with them).
@@ -275,6 +283,15 @@ def mu(
     singular to rounding, or to about 1e-8 relative where the candidate is a double root (a
     zero set with a surface in it, as for a diagonal M).
 
+    Two real scalars, one or both repeated (``[[-r1, 0], [-r2, 0]]``, r1 + r2 <= 12):
+    det(I - M diag(x I_r1, y I_r2)) is a polynomial of degrees r1, r2, and
+    :func:`flexsat.robust.realpair.real_pair_mu` finds its smallest real zero among the roots
+    of resultants (of the polynomial and its conjugate, and of the polynomial and its partial
+    derivatives for a real M) and the corners, and proves the upper bound the same way, with
+    Bernstein coefficients on the boxes in place of the vertices. There the D-G bound can be
+    far above mu: on a solar-array drive angle repeated 8 times beside a hub inertia repeated
+    twice, 0.99 where mu is 1.05e-3 (times ||M||_F).
+
     Whatever the structure, a matrix whose zero pattern makes M Delta nilpotent for every
     Delta of the structure (the directed graph of the entries of M Delta that can be nonzero
     has no cycle: M strictly triangular with scalar blocks, block-triangular with full ones,
@@ -283,7 +300,7 @@ def mu(
     Exact zeros decide it (a pattern made by rounding is left to the solvers).
 
     ``exact`` marks the matrices solved so; their D and G are the identity and zero.
-    ``eigenvalues=False`` skips the three exact paths.
+    ``eigenvalues=False`` skips the four exact paths.
 
     Examples
     --------
@@ -379,6 +396,26 @@ def mu(
         loose = rows[settled & ~tight]
         loose_upper = upper[loose]
         rows = rows[~settled | ~tight]
+    elif eigenvalues and _two_real_parameters(structure):
+        # two real parameters, one or both repeated: mu itself the same way (a polynomial
+        # instead of a multilinear function), the D-G solver where not proved
+        rows = np.flatnonzero(live)
+        sizes = (structure.blocks[0].size, structure.blocks[1].size)
+        with np.errstate(all="ignore"):
+            margins = (_REAL_MARGIN, _REAL_LOOSE * float(tol))
+            up, low, xy, settled, tight = real_pair_mu(Ms[rows], sizes, margins)
+        upper[rows], lower[rows], exact[rows] = up, low, settled
+        diagonal = np.repeat(xy, sizes, axis=1)
+        delta[rows[:, None], np.arange(N), np.arange(N)] = diagonal
+        # the D-G solver too where mu is proved only at the looser margin, or only bounded
+        # (a square proved free of zeros, no zero found), the smaller upper bound kept; not
+        # where no zero lies within 256 ||M||_F: mu <= ||M||_F / 256 is proved, and the D-G
+        # solve (seconds for a large repeated scalar) would only refine a negligible bound
+        negligible = ~settled & (up <= 1.0 / _PAIR_NEGLIGIBLE)
+        exact[rows[negligible]] = True
+        loose = rows[(settled & ~tight) | (~settled & np.isfinite(up) & ~negligible)]
+        loose_upper = upper[loose]
+        rows = rows[(~settled | ~tight) & ~negligible]
     else:
         rows = np.flatnonzero(live)
         loose, loose_upper = np.zeros(0, dtype=int), np.zeros(0)
@@ -404,6 +441,7 @@ def mu(
         ours = loose[loose_upper <= upper[loose]]
         upper[ours], D[ours], G[ours] = loose_upper[loose_upper <= upper[loose]], np.eye(N), 0
         exact[np.setdiff1d(loose, ours)] = False
+        exact[ours] = True  # the proof's bound, not D and G's
         stopped[ours] = False  # the exact proof's bound kept, not a stopped D-G solve
     # back to the caller's scale: D is scale-free, G and the bounds scale with M, Delta inversely
     upper = upper * scale
@@ -611,6 +649,18 @@ def _few_real_scalars(structure: BlockStructure) -> bool:
     """Whether the structure is two or three non-repeated real scalars (:mod:`realmu`)."""
     blocks = structure.blocks
     return 2 <= len(blocks) <= 3 and all(b.kind == "real" and b.size == 1 for b in blocks)
+
+
+def _two_real_parameters(structure: BlockStructure) -> bool:
+    """Whether the structure is two real scalars, at least one repeated, in at most
+    :data:`flexsat.robust.realpair.MAX_SIZE` slots (:mod:`realpair`)."""
+    blocks = structure.blocks
+    return (
+        len(blocks) == 2
+        and all(b.kind == "real" for b in blocks)
+        and max(b.size for b in blocks) > 1
+        and structure.size <= _PAIR_MAX_SIZE
+    )
 
 
 def _check_options(tol: object, max_iterations: object, scalings: object) -> None:

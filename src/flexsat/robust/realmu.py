@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+from collections.abc import Callable
 
 import numpy as np
 
@@ -113,16 +114,13 @@ def real_scalar_mu(
     settled = np.zeros(S, dtype=bool)
     upper = np.full(S, np.inf)
     tight = np.zeros(S, dtype=bool)
-    rows = np.flatnonzero(found)
-    for n, margin in enumerate(margins):
-        if rows.size == 0:
-            break
-        rho = r[rows] * (1.0 - margin)
-        done = _no_zero_in_cube(coef[rows], mag[rows], rho, k)
-        settled[rows[done]] = True
-        tight[rows[done]] = n == 0
-        upper[rows[done]] = lower[rows[done]] / (1.0 - margin)
-        rows = rows[~done]
+    prove_at_margins(
+        lambda rows, rho: _no_zero_in_cube(coef[rows], mag[rows], rho, k),
+        np.flatnonzero(found),
+        r,
+        margins,
+        (upper, lower, settled, tight),
+    )
     # no candidate: mu = 0 where f is proved to have no real zero at all
     rows = np.flatnonzero(~found)
     if rows.size:
@@ -131,6 +129,29 @@ def real_scalar_mu(
         tight[rows] = nowhere
         upper[rows[nowhere]] = 0.0
     return upper, lower, delta, settled, tight
+
+
+def prove_at_margins(
+    prove: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    rows: np.ndarray,
+    r: np.ndarray,
+    margins: tuple[float, ...],
+    out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> np.ndarray:
+    """For each of ``rows`` (with a zero of norm ``r``), the first margin m at which ``prove(rows,
+    rho)`` proves the cube of radius rho = r (1 - m) free of zeros: writes upper = lower /
+    (1 - m), settled, and tight (m the first margin) into ``out`` = (upper, lower, settled,
+    tight); returns the rows left unproved."""
+    upper, lower, settled, tight = out
+    for n, margin in enumerate(margins):
+        if rows.size == 0:
+            break
+        done = prove(rows, r[rows] * (1.0 - margin))
+        settled[rows[done]] = True
+        tight[rows[done]] = n == 0
+        upper[rows[done]] = lower[rows[done]] / (1.0 - margin)
+        rows = rows[~done]
+    return rows
 
 
 def _no_zero_anywhere(coef: np.ndarray, mag: np.ndarray, k: int) -> np.ndarray:
@@ -489,12 +510,7 @@ def _no_zero_in_cube(coef: np.ndarray, mag: np.ndarray, rho: np.ndarray, k: int)
             return proved
         # a matrix whose boxes exceed the budget is given up (the D-G solver takes it), and
         # the busiest ones while the whole frontier exceeds its own
-        count = np.bincount(owner, minlength=S) * n
-        over = count > _BOXES
-        if np.sum(count[~over]) > _FRONTIER:
-            busy = np.argsort(-np.where(over, 0, count), kind="stable")
-            busiest = np.cumsum(count[busy]) > np.sum(count[~over]) - _FRONTIER
-            over[busy[: int(np.argmax(busiest)) + 1]] = True
+        over = over_budget(owner, S, n, _BOXES, _FRONTIER)
         if np.any(over):
             proved &= ~over
             keep = ~over[owner]
@@ -502,6 +518,19 @@ def _no_zero_in_cube(coef: np.ndarray, mag: np.ndarray, rho: np.ndarray, k: int)
         grid = _grid_values(coef[owner], centre, half, rho[owner], k)
     proved[owner] = False
     return proved
+
+
+def over_budget(owner: np.ndarray, S: int, children: int, boxes: int, frontier: int) -> np.ndarray:
+    """The matrices (S,) to give up in a bisection proof: those whose boxes' ``children`` at
+    the next level exceed ``boxes``, and the busiest others while all of them together exceed
+    ``frontier`` (``owner``: each box's matrix)."""
+    count = np.bincount(owner, minlength=S) * children
+    over = count > boxes
+    if np.sum(count[~over]) > frontier:
+        busy = np.argsort(-np.where(over, 0, count), kind="stable")
+        busiest = np.cumsum(count[busy]) > np.sum(count[~over]) - frontier
+        over[busy[: int(np.argmax(busiest)) + 1]] = True
+    return over
 
 
 def _grid_values(

@@ -1,0 +1,515 @@
+"""mu of a structure of two real parameters of any repetition, exactly, vectorised over a stack.
+
+For Delta = diag(x I_r1, y I_r2) with real x, y (two real scalar blocks, repeated r1 and r2
+times) and M (N x N, N = r1 + r2),
+
+    f(x, y) = det(I - M Delta) = sum_ij c_ij x^i y^j,   i <= r1, j <= r2,
+
+where (-1)^(i + j) c_ij is the sum of the principal minors det(M_SS) over the index sets S with i
+members in the first block and j in the second. mu(M) = 1 / r* with r* = min {||(x, y)||_inf :
+f(x, y) = 0} (0 when f has no real zero). This is the case :mod:`flexsat.robust.realmu` leaves
+out (there f is multilinear: no repetition), and where the D-G bound can be far above mu: a
+solar-array drive angle repeated 8 times beside a hub inertia repeated twice gives D-G bounds of
+0.4-0.8 where no real perturbation below 30 closes the loop. Two results, each proved on its
+own:
+
+**Lower bound: candidates.** For complex f the real zeros are isolated points (two real
+equations, Re f = Im f = 0, in two unknowns), and at each one y is a common root of
+g(y) = f(x, y) and of its conjugate-coefficient polynomial (for real x and y, conj(f(x, y)) is
+that polynomial's value): x is a root of their resultant in y, a polynomial in x, found as an
+eigenvalue of the linearised Sylvester matrix polynomial (a pencil of size 2 r2 r1, solved by the
+QZ algorithm), and y a real root of g then. For real f (M real, as at zero frequency) the zero set
+is a curve, and its point of least norm is a corner (f(s r, s' r) = 0) or touches a side of the
+square, where the curve is tangent to it: f = df/dy = 0 on the sides x = +-r, f = df/dx = 0 on
+the others; those are found the same way, with df/dy (df/dx) in place of the conjugate. Both
+kinds of candidates, in both variable orders, and the corners are tried for every matrix; each
+is polished by Gauss-Newton steps on f and kept only when verified (|f| below 1e-8 of the
+scale of its rounding error). The smallest norm among them gives the lower bound.
+
+**Upper bound: no zero in a square.** On a box, f is a convex combination of its Bernstein
+coefficients there (the polynomial in the box's coordinates written in the Bernstein basis of
+degrees r1, r2): when 0 is outside their convex hull, each widened by a rounding allowance, f has
+no zero in the box. The square [-rho, rho]^2 with rho = r (1 - margin), r the smallest candidate,
+is covered by boxes bisected until each one is proved free of zeros: then mu <= 1 / rho. With
+no candidate, mu = 0 is proved the same way on the four charts of R^2 (x or 1 / x, y or 1 / y).
+Where the candidates missed a smaller zero, or a box cannot be proved within the depth and box
+budget, the matrix is left unsettled (``mu`` gives it to the D-G solver).
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+
+import numpy as np
+import scipy.linalg
+
+from flexsat.robust.realmu import (
+    _BOXES,
+    _ROUNDING,
+    _hull_excludes_zero,
+    over_budget,
+    prove_at_margins,
+)
+
+__all__ = ["FAR", "MAX_SIZE", "NEGLIGIBLE", "pair_coefficients", "real_pair_mu"]
+
+# the largest N handled (the coefficients sum 2^N principal minors)
+MAX_SIZE = 12
+# a zero is verified when I - M Delta is within _VERIFY (relative, see _verified) of singular
+_VERIFY = 1e-8
+# a root of a pencil or polynomial is tried as a real one when |Im| <= _NEAR_REAL (|root| + 1)
+_NEAR_REAL = 1e-3
+# the square's proof goes _DEPTH halvings deep (a zero at 1e-9 of the side needs ~30), with at
+# most _FRONTIER boxes in all (the boxes per matrix and the rounding allowance are realmu's)
+_DEPTH = 30
+_FRONTIER = 1 << 17
+# where no zero is near: the first square tried for an upper bound (then halved)
+FAR = 1024.0
+# a square of this half-side (times ||M||_F) proved free of zeros makes mu negligible: mu's
+# caller skips the D-G solve there
+NEGLIGIBLE = 256.0
+# bisection steps on log2 rho for the largest square free of zeros
+_BISECTIONS = 6
+# matrices per chunk of the principal-minor sums (memory)
+_CHUNK = 64
+
+
+def real_pair_mu(
+    M: np.ndarray, sizes: tuple[int, int], margins: tuple[float, ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """mu of matrices M (S, N, N) for two real scalar blocks repeated ``sizes`` = (r1, r2).
+
+    Parameters
+    ----------
+    M : ndarray, shape (S, N, N)
+        The matrices, N = r1 + r2 <= :data:`MAX_SIZE` (unit Frobenius norm, so that mu <= 1).
+    sizes : tuple of int
+        The repetitions (r1, r2), the first block in M's first r1 rows and columns.
+    margins : tuple of float
+        The upper bound proved is the lower bound / (1 - margin), 0 < margin < 1, for the first
+        margin whose proof succeeds.
+
+    Returns
+    -------
+    upper, lower : ndarray, shape (S,)
+        Bounds on mu: ``upper`` (mu itself where ``settled``; elsewhere 1 / rho for the
+        largest square [-rho, rho]^2 proved free of zeros, inf where none was) and ``lower``
+        (0 where no zero was found), ``lower <= upper``.
+    xy : ndarray, shape (S, 2)
+        The real perturbation's parameters (x, y) attaining ``lower``: det(I - M diag(x I_r1,
+        y I_r2)) = 0 to rounding, max(|x|, |y|) = 1 / lower (zero where ``lower`` is 0).
+    settled : ndarray of bool, shape (S,)
+        Where mu is found: ``upper`` = ``lower`` / (1 - margin), or 0 proved.
+    tight : ndarray of bool, shape (S,)
+        Where it is proved at the first margin.
+
+    Examples
+    --------
+    M = [[0, 1], [-1, 0]] with x = y repeated once each: f = 1 + x y has real zeros at
+    x y = -1, the least of norm at (1, -1), so mu = 1:
+
+    >>> import numpy as np
+    >>> from flexsat.robust.realpair import real_pair_mu
+    >>> upper, lower, xy, settled, _ = real_pair_mu(np.array([[[0, 1], [-1, 0]]]) / np.sqrt(2),
+    ...                                             (1, 1), (1e-9, 1e-5))
+    >>> bool(settled[0]), round(float(lower[0]), 6), round(float(upper[0]), 6)
+    (True, 0.707107, 0.707107)
+    """
+    S, N, _ = M.shape
+    r1, r2 = sizes
+    if r1 < 1 or r2 < 1 or r1 + r2 != N:
+        raise ValueError(f"real_pair_mu: sizes {sizes} do not fit {N} x {N} matrices")
+    if N > MAX_SIZE:
+        raise ValueError(f"real_pair_mu: N = {N} > {MAX_SIZE}")
+    coef, mag = pair_coefficients(M, sizes)
+    xy = _candidates(M, sizes, coef)
+    found = np.all(np.isfinite(xy), axis=1)
+    r = np.where(found, np.max(np.abs(np.where(found[:, None], xy, 0.0)), axis=1), np.inf)
+    lower = np.where(found, 1.0 / np.where(found, r, 1.0), 0.0)
+    xy = np.where(found[:, None], xy, 0.0)
+    settled = np.zeros(S, dtype=bool)
+    tight = np.zeros(S, dtype=bool)
+    upper = np.full(S, np.inf)
+    prove_at_margins(
+        lambda rows, rho: _no_zero_in_square(coef[rows], mag[rows], rho),
+        np.flatnonzero(found),
+        r,
+        margins,
+        (upper, lower, settled, tight),
+    )
+    # no zero found: mu = 0 where f is proved to have none at all
+    rows = np.flatnonzero(~found)
+    if rows.size:
+        nowhere = np.ones(rows.size, dtype=bool)
+        for flip_x, flip_y in itertools.product((False, True), repeat=2):
+            todo = np.flatnonzero(nowhere)
+            if todo.size == 0:
+                break
+            c, m = coef[rows[todo]], mag[rows[todo]]
+            if flip_x:
+                c, m = c[:, ::-1], m[:, ::-1]
+            if flip_y:
+                c, m = c[:, :, ::-1], m[:, :, ::-1]
+            nowhere[todo] = _no_zero_in_square(c, m, np.ones(todo.size))
+        settled[rows] = nowhere
+        tight[rows] = nowhere
+        upper[rows[nowhere]] = 0.0
+    # the rest: an upper bound 1 / rho from the largest square proved free of zeros: below the
+    # zero found where its proof failed (by halves), else up to FAR (bisection of log rho
+    # between the unit square, mu <= ||M||_F = 1, and FAR)
+    rows = np.flatnonzero(~settled & found)
+    rho = r[rows] * (1.0 - margins[-1])
+    while rows.size:
+        done = _no_zero_in_square(coef[rows], mag[rows], rho)
+        upper[rows[done]] = 1.0 / rho[done]
+        rows, rho = rows[~done], rho[~done] / 2.0
+        keep = rho >= 1.0
+        rows, rho = rows[keep], rho[keep]
+    rows = np.flatnonzero(~settled & ~found)
+    low, high = np.zeros(rows.size), np.full(rows.size, np.log2(FAR))
+    trial = high.copy()
+    for _ in range(_BISECTIONS + 1):
+        if rows.size == 0:
+            break
+        done = _no_zero_in_square(coef[rows], mag[rows], 2.0**trial)
+        upper[rows[done]] = np.minimum(upper[rows[done]], 2.0 ** -trial[done])
+        low = np.where(done, trial, low)
+        high = np.where(done, high, trial)
+        go = high - low > 0.2
+        rows, low, high = rows[go], low[go], high[go]
+        trial = 0.5 * (low + high)
+    upper = np.maximum(upper, lower)
+    return upper, lower, xy, settled, tight
+
+
+@functools.cache
+def _index_sets(N: int, r1: int) -> tuple[tuple[int, int, int, np.ndarray], ...]:
+    """The non-empty index sets of {0..N-1} by size: (size, members in the first block,
+    members in the second, the sets as rows) for each size and split."""
+    out = []
+    for size in range(1, N + 1):
+        sets = np.array(list(itertools.combinations(range(N), size)), dtype=int)
+        first = np.sum(sets < r1, axis=1)
+        for i in np.unique(first):
+            out.append((size, int(i), size - int(i), sets[first == i]))
+    return tuple(out)
+
+
+def pair_coefficients(M: np.ndarray, sizes: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients c_ij of f(x, y) = det(I - M diag(x I_r1, y I_r2)) and their error scales.
+
+    Parameters
+    ----------
+    M : ndarray, shape (S, N, N)
+        The matrices.
+    sizes : tuple of int
+        (r1, r2), r1 + r2 = N.
+
+    Returns
+    -------
+    coef : ndarray, shape (S, r1 + 1, r2 + 1)
+        f = sum c_ij x^i y^j.
+    mag : ndarray, shape (S, r1 + 1, r2 + 1)
+        The sum over c_ij's minors of Hadamard's bound on each (the product of its rows'
+        norms): the scale of c_ij's rounding error, and a bound on |c_ij|.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from flexsat.robust.realpair import pair_coefficients
+    >>> coef, _ = pair_coefficients(np.diag([2.0, 3.0])[None], (1, 1))
+    >>> np.round(coef[0].real, 12).tolist()   # (1 - 2 x)(1 - 3 y)
+    [[1.0, -3.0], [-2.0, 6.0]]
+    """
+    S, N, _ = M.shape
+    r1, r2 = sizes
+    coef = np.zeros((S, r1 + 1, r2 + 1), complex)
+    mag = np.zeros((S, r1 + 1, r2 + 1))
+    coef[:, 0, 0] = 1.0
+    mag[:, 0, 0] = 1.0
+    absq = np.abs(M) ** 2
+    for start in range(0, S, _CHUNK):
+        part = slice(start, start + _CHUNK)
+        Mp, Ap = M[part], absq[part]
+        for size, i, j, sets in _index_sets(N, r1):
+            rows, cols = sets[:, :, None], sets[:, None, :]
+            minors = np.linalg.det(Mp[:, rows, cols])
+            hadamard = np.prod(np.sqrt(np.sum(Ap[:, rows, cols], axis=-1)), axis=-1)
+            coef[part, i, j] += (-1) ** size * np.sum(minors, axis=1)
+            mag[part, i, j] += np.sum(hadamard, axis=1)
+    return coef, mag
+
+
+def _value(coef: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """f(x, y) for coefficients (S, a, b) and points (S, K)."""
+    px = x[..., None] ** np.arange(coef.shape[1])  # (S, K, a)
+    py = y[..., None] ** np.arange(coef.shape[2])
+    return np.einsum("ska,sab,skb->sk", px, coef, py)
+
+
+def _partials(coef: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients of df/dx and df/dy, same shape as ``coef``."""
+    a, b = coef.shape[1:]
+    fx = np.zeros_like(coef)
+    fy = np.zeros_like(coef)
+    fx[:, : a - 1] = coef[:, 1:] * np.arange(1, a)[None, :, None]
+    fy[:, :, : b - 1] = coef[:, :, 1:] * np.arange(1, b)[None, None, :]
+    return fx, fy
+
+
+def _resultant_roots(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """The roots t of the resultant in y of P(t, y) and Q(t, y) (coefficients (a, b), t on the
+    first axis): the eigenvalues of the linearised Sylvester matrix polynomial, finite ones."""
+    m = _degree(P, 1)
+    n = _degree(Q, 1)
+    if m < 1 or n < 0 or m + n == 0:
+        return np.zeros(0, complex)
+    d = max(P.shape[0], Q.shape[0]) - 1
+    size = m + n
+    # Sylvester matrix polynomial: rows of P's coefficients (highest degree in y first), shifted
+    syl = np.zeros((d + 1, size, size), complex)
+    for row in range(n):
+        for j in range(m + 1):
+            syl[: P.shape[0], row, row + m - j] = P[:, j]
+    for row in range(m):
+        for j in range(n + 1):
+            syl[: Q.shape[0], n + row, row + n - j] = Q[:, j]
+    while d > 0 and not np.any(syl[d]):
+        d -= 1
+    if d == 0:
+        return np.zeros(0, complex)
+    A = np.zeros((d * size, d * size), complex)
+    B = np.eye(d * size, dtype=complex)
+    A[: (d - 1) * size, size:] = np.eye((d - 1) * size)
+    for k in range(d):
+        A[(d - 1) * size :, k * size : (k + 1) * size] = -syl[k]
+    B[(d - 1) * size :, (d - 1) * size :] = syl[d]
+    try:
+        alpha, beta = scipy.linalg.eigvals(A, B, homogeneous_eigvals=True, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return np.zeros(0, complex)
+    finite = np.abs(beta) > 1e-12 * np.abs(alpha)
+    return alpha[finite] / beta[finite]
+
+
+def _degree(P: np.ndarray, axis: int) -> int:
+    """The degree of P (coefficients (a, b)) along ``axis`` (-1 for the zero polynomial)."""
+    nonzero = np.any(P != 0, axis=1 - axis)
+    where = np.flatnonzero(nonzero)
+    return int(where[-1]) if where.size else -1
+
+
+def _roots(p: np.ndarray) -> np.ndarray:
+    """The roots of one polynomial p (increasing degree, complex), trailing zeros dropped."""
+    top = np.flatnonzero(np.abs(p) > 1e-14 * np.max(np.abs(p), initial=0.0))
+    if top.size == 0 or top[-1] == 0:
+        return np.zeros(0, complex)
+    return np.roots(p[: top[-1] + 1][::-1])
+
+
+def _near_real(z: np.ndarray) -> np.ndarray:
+    return z[np.abs(z.imag) <= _NEAR_REAL * (np.abs(z) + 1.0)].real
+
+
+def _candidates(M: np.ndarray, sizes: tuple[int, int], coef: np.ndarray) -> np.ndarray:
+    """The verified real zero of least norm of each f, (S, 2) (nan where none is found)."""
+    S = coef.shape[0]
+    fx, fy = _partials(coef)
+    best = np.full((S, 2), np.nan)
+    for s in range(S):
+        c = coef[s]
+        points = []
+        # y eliminated (x = t), then x eliminated (y = t): with the conjugate (complex f) and
+        # with the partial derivative along the free variable (real f: tangency)
+        for swap in (False, True):
+            P = c.T if swap else c
+            partner = (fx[s].T if swap else fy[s], np.conj(P))
+            for Q in partner:
+                for t in _near_real(_resultant_roots(P, Q)):
+                    g = P.T @ (t ** np.arange(P.shape[0]))  # coefficients in the free variable
+                    for u in _near_real(_roots(g)):
+                        points.append((u, t) if swap else (t, u))
+        # the corners: f(r, s r) = 0
+        a, b = c.shape
+        for sign in (1.0, -1.0):
+            p = np.zeros(a + b - 1, complex)
+            for i in range(a):
+                p[i : i + b] += c[i] * sign ** np.arange(b)
+            for r in _near_real(_roots(p)):
+                points.append((r, sign * r))
+        if not points:
+            continue
+        pts = np.array(points, dtype=float)
+        pts = _polish(c[None], fx[s][None], fy[s][None], pts[None])[0]
+        norms = np.max(np.abs(pts), axis=1)
+        usable = np.all(np.isfinite(pts), axis=1) & (norms > 0)
+        pts, norms = pts[usable], norms[usable]
+        for k in np.argsort(norms):
+            point = _verified(M[s], sizes, pts[k])
+            if point is not None:
+                best[s] = point
+                break
+    return best
+
+
+def _verified(M: np.ndarray, sizes: tuple[int, int], point: np.ndarray) -> np.ndarray | None:
+    """The candidate ``point`` (x, y) after Gauss-Newton steps on det(I - M Delta) itself, when
+    I - M Delta is then singular to 1e-8 relative (its smallest singular value at most 1e-8
+    ||M||_2 ||Delta||_2: I - M' Delta is singular for some M' within 1e-8 ||M||_2 of M); None
+    otherwise."""
+    N = M.shape[0]
+    first = np.arange(N) < sizes[0]
+    norm = np.linalg.norm(M, 2)
+
+    def distance(x: float, y: float) -> tuple[float, np.ndarray]:
+        A = np.eye(N) - M * np.where(first, x, y)[None, :]
+        smallest = np.linalg.svd(A, compute_uv=False)[-1]
+        return smallest / max(norm * max(abs(x), abs(y)), 1e-300), A
+
+    x, y = float(point[0]), float(point[1])
+    with np.errstate(all="ignore"):
+        ratio, A = distance(x, y)
+        for _ in range(3):
+            if ratio <= _VERIFY:
+                break
+            try:
+                f = np.linalg.det(A)
+                inner = np.diag(np.linalg.solve(A, M))
+            except np.linalg.LinAlgError:
+                break
+            # df/dx = -f tr(A^-1 M E_x) (E_x the first block's slots), likewise y
+            fx, fy = -f * np.sum(inner[first]), -f * np.sum(inner[~first])
+            J = np.array([[fx.real, fy.real], [fx.imag, fy.imag]])
+            JJ = J @ J.T
+            ridge = (1e-14 * np.trace(JJ) + 1e-300) * np.eye(2)
+            step = -(J.T @ np.linalg.solve(JJ + ridge, np.array([f.real, f.imag])))
+            trial, A_trial = distance(x + step[0], y + step[1])
+            if not trial < ratio:
+                break
+            x, y, ratio, A = x + step[0], y + step[1], trial, A_trial
+    return np.array([x, y]) if ratio <= _VERIFY else None
+
+
+def _terms(mag: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """sum_ij mag_ij |x|^i |y|^j at points (S, K, 2): the scale of f's rounding error there."""
+    return np.real(_value(mag.astype(complex), np.abs(pts[..., 0]), np.abs(pts[..., 1])))
+
+
+def _polish(
+    coef: np.ndarray, fx: np.ndarray, fy: np.ndarray, pts: np.ndarray, steps: int = 4
+) -> np.ndarray:
+    """Gauss-Newton steps on f(x, y) = 0 over real (x, y) (the least-norm step: for real f,
+    whose Jacobian has rank one, a step onto the curve), each kept where it lowers |f|."""
+    x, y = pts[..., 0].copy(), pts[..., 1].copy()
+    with np.errstate(all="ignore"):
+        value = _value(coef, x, y)
+        for _ in range(steps):
+            gx, gy = _value(fx, x, y), _value(fy, x, y)
+            # J = [[Re gx, Re gy], [Im gx, Im gy]], F = [Re f, Im f]; step = -J^T (J J^T)^+ F
+            J = np.stack([np.stack([gx.real, gy.real], -1), np.stack([gx.imag, gy.imag], -1)], -2)
+            F = np.stack([value.real, value.imag], -1)
+            JJ = J @ np.swapaxes(J, -1, -2)
+            ridge = 1e-14 * np.trace(JJ, axis1=-2, axis2=-1)[..., None, None] * np.eye(2)
+            w = np.linalg.solve(JJ + ridge + 1e-300 * np.eye(2), F[..., None])
+            step = -(np.swapaxes(J, -1, -2) @ w)[..., 0]
+            tx, ty = x + step[..., 0], y + step[..., 1]
+            trial = _value(coef, tx, ty)
+            better = np.isfinite(trial) & (np.abs(trial) < np.abs(value))
+            x, y = np.where(better, tx, x), np.where(better, ty, y)
+            value = np.where(better, trial, value)
+    return np.stack([x, y], -1)
+
+
+@functools.cache
+def _bernstein(n: int) -> np.ndarray:
+    """U (n + 1, n + 1): Bernstein coefficients on [0, 1] = U @ power coefficients."""
+    U = np.zeros((n + 1, n + 1))
+    for m in range(n + 1):
+        for k in range(m + 1):
+            U[m, k] = math.comb(m, k) / math.comb(n, k)
+    return U
+
+
+def _to_box(n: int, low: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """T (B, n + 1, n + 1): coefficients in v of p(low + width v) = T @ coefficients of p."""
+    k = np.arange(n + 1)
+    binom = np.array([[math.comb(i, kk) for i in range(n + 1)] for kk in range(n + 1)])
+    power = np.clip(k[None, :] - k[:, None], 0, None)  # i - k
+    with np.errstate(all="ignore"):
+        T = binom * low[:, None, None] ** power * width[:, None, None] ** k[None, :, None]
+    return np.where(k[None, :] >= k[:, None], T, 0.0)
+
+
+@functools.cache
+def _halves(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The de Casteljau maps (n + 1, n + 1) from Bernstein coefficients on [0, 1] to those on
+    [0, 1/2] and [1/2, 1]: nonnegative, each row summing to 1 (convex combinations)."""
+    left = np.zeros((n + 1, n + 1))
+    right = np.zeros((n + 1, n + 1))
+    for k in range(n + 1):
+        for j in range(k + 1):
+            left[k, j] = math.comb(k, j) / 2.0**k
+        for j in range(k, n + 1):
+            right[k, j] = math.comb(n - k, j - k) / 2.0 ** (n - k)
+    return left, right
+
+
+def _no_zero_in_square(coef: np.ndarray, mag: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """Whether f (coefficients (S, a, b), error scales ``mag``) is proved free of zeros on
+    [-rho, rho]^2 (S,), by bisection into boxes each proved by its Bernstein coefficients.
+
+    The square is cut into its four quadrants first, on which x = +-rho v, y = +-rho w with
+    v, w in [0, 1] scale the coefficients (no cancellation); the halves of a box come from its
+    coefficients by de Casteljau's maps (convex combinations), and so do the bounds on their
+    errors: those of the error polynomial sum_ij e_ij |x|^i |y|^j (e_ij the coefficients'
+    rounding allowance) on the box, plus a few eps of the coefficients at every split."""
+    S, a, b = coef.shape
+    Ux, Uy = _bernstein(a - 1), _bernstein(b - 1)
+    (lx, rx), (ly, ry) = _halves(a - 1), _halves(b - 1)
+    eps = np.finfo(float).eps
+    error = _ROUNDING * eps * (mag * (a + b) + np.abs(coef))
+    powers_x = rho[:, None] ** np.arange(a)  # (S, a)
+    powers_y = rho[:, None] ** np.arange(b)
+    with np.errstate(all="ignore"):
+        scaled = coef * powers_x[:, :, None] * powers_y[:, None, :]
+        scaled_error = error * powers_x[:, :, None] * powers_y[:, None, :]
+    bern, err = [], []
+    for sx, sy in itertools.product((1.0, -1.0), repeat=2):
+        quadrant = scaled * (sx ** np.arange(a))[:, None] * (sy ** np.arange(b))[None, :]
+        bern.append(Ux @ quadrant @ Uy.T)
+        err.append(Ux @ (scaled_error + 4 * eps * np.abs(quadrant)) @ Uy.T)
+    # (quadrant, matrix) -> matrix-major: box k of matrix s at 4 s + k
+    bern = np.stack(bern, axis=1).reshape(4 * S, a, b)
+    err = np.stack(err, axis=1).reshape(4 * S, a, b)
+    owner = np.repeat(np.arange(S), 4)
+    proved = np.ones(S, dtype=bool)
+    for depth in range(_DEPTH + 1):
+        if owner.size == 0:
+            return proved
+        with np.errstate(all="ignore"):
+            free = _hull_excludes_zero(bern.reshape(owner.size, -1), np.max(err, axis=(1, 2)))
+        free &= np.all(np.isfinite(bern), axis=(1, 2)) & np.all(np.isfinite(err), axis=(1, 2))
+        owner, bern, err = owner[~free], bern[~free], err[~free]
+        if owner.size == 0 or depth == _DEPTH:
+            break
+        over = over_budget(owner, S, 4, _BOXES, _FRONTIER)
+        if np.any(over):
+            proved &= ~over
+            keep = ~over[owner]
+            owner, bern, err = owner[keep], bern[keep], err[keep]
+        bern, err = _quarters(bern, lx, rx, ly, ry), _quarters(err, lx, rx, ly, ry)
+        err += 4 * eps * np.max(np.abs(bern), axis=(1, 2), keepdims=True)
+        owner = np.repeat(owner, 4)
+    proved[owner] = False
+    return proved
+
+
+def _quarters(
+    X: np.ndarray, lx: np.ndarray, rx: np.ndarray, ly: np.ndarray, ry: np.ndarray
+) -> np.ndarray:
+    """The four quarters' Bernstein coefficients (4 P, a, b) of boxes' coefficients X (P, a, b):
+    x halves (rows) times y halves (columns), each box's four quarters together."""
+    x_halves = np.stack([lx @ X, rx @ X], axis=1)  # (P, 2, a, b)
+    return np.stack([x_halves @ ly.T, x_halves @ ry.T], axis=2).reshape(-1, *X.shape[1:])
