@@ -59,7 +59,14 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["coefficients", "magnitudes", "monomials", "real_scalar_mu"]
+__all__ = [
+    "coefficients",
+    "magnitudes",
+    "monomials",
+    "over_budget",
+    "prove_at_margins",
+    "real_scalar_mu",
+]
 
 # a candidate zero is kept when |f| <= _VERIFY times the sum of its terms' moduli
 _VERIFY = 1e-8
@@ -138,10 +145,28 @@ def prove_at_margins(
     margins: tuple[float, ...],
     out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
 ) -> np.ndarray:
-    """For each of ``rows`` (with a zero of norm ``r``), the first margin m at which ``prove(rows,
-    rho)`` proves the cube of radius rho = r (1 - m) free of zeros: writes upper = lower /
-    (1 - m), settled, and tight (m the first margin) into ``out`` = (upper, lower, settled,
-    tight); returns the rows left unproved."""
+    """The upper bounds lower / (1 - m) proved at the first margin m that a proof accepts.
+
+    Parameters
+    ----------
+    prove : callable
+        ``prove(rows, rho)`` -> bool array: whether each row's cube (or square) of radius rho
+        is proved free of zeros.
+    rows : ndarray of int
+        The matrices with a zero found.
+    r : ndarray, shape (S,)
+        The norm of each matrix's zero (1 / its lower bound).
+    margins : tuple of float
+        Tried in order, 0 < m < 1.
+    out : tuple of ndarray
+        (upper, lower, settled, tight), each (S,): upper, settled and tight are written for the
+        rows proved (tight: at the first margin).
+
+    Returns
+    -------
+    ndarray of int
+        The rows left unproved.
+    """
     upper, lower, settled, tight = out
     for n, margin in enumerate(margins):
         if rows.size == 0:
@@ -521,9 +546,24 @@ def _no_zero_in_cube(coef: np.ndarray, mag: np.ndarray, rho: np.ndarray, k: int)
 
 
 def over_budget(owner: np.ndarray, S: int, children: int, boxes: int, frontier: int) -> np.ndarray:
-    """The matrices (S,) to give up in a bisection proof: those whose boxes' ``children`` at
-    the next level exceed ``boxes``, and the busiest others while all of them together exceed
-    ``frontier`` (``owner``: each box's matrix)."""
+    """The matrices to give up in a bisection proof.
+
+    Parameters
+    ----------
+    owner : ndarray of int
+        Each open box's matrix.
+    S : int
+        Number of matrices.
+    children : int
+        Boxes each open box splits into at the next level.
+    boxes, frontier : int
+        Limits on the next level's boxes of one matrix and of all of them.
+
+    Returns
+    -------
+    ndarray of bool, shape (S,)
+        The matrices over ``boxes``, and the busiest others while the rest exceed ``frontier``.
+    """
     count = np.bincount(owner, minlength=S) * children
     over = count > boxes
     if np.sum(count[~over]) > frontier:
