@@ -121,11 +121,15 @@ def _zeros_by_search(M: np.ndarray, sizes: tuple[int, int], radius: float, start
     return np.array(found).reshape(-1, 2)
 
 
+@pytest.mark.parametrize("real", [False, True])
 @pytest.mark.parametrize("sizes", [(1, 2), (2, 2), (2, 3)])
-def test_random_cases_against_a_search_and_the_dg_bound(sizes):
-    rng = np.random.default_rng(30 + sum(sizes))
+def test_random_cases_against_a_search_and_the_dg_bound(sizes, real):
+    """Complex M (isolated real zeros) and real M (as at zero frequency: curves of zeros)."""
+    rng = np.random.default_rng(30 + sum(sizes) + 100 * real)
     N = sum(sizes)
     M = _random(rng, 12, N)
+    if real:
+        M = M.real / np.linalg.norm(M.real, axis=(1, 2))[:, None, None]
     upper, lower, xy, settled, _ = real_pair_mu(M, sizes, MARGINS)
     dg = mu(M, [[-sizes[0], 0], [-sizes[1], 0]], eigenvalues=False)
     assert np.all(upper <= dg.upper * (1 + 1e-9))
