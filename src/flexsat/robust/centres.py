@@ -33,6 +33,10 @@ _CENTRING = 0.1
 _STALL_ITERATIONS = 5
 # |G parameters|^2 below this (times the start's) keeps the feasible set bounded
 _G_RADIUS2 = 1e8
+# K^2 N^2 above which the gradient and Hessian are gathered from entries (see _Basis)
+_SPARSE_ABOVE = 40_000
+# gathered entries per call of _EntryTerms._terms (matrices x rows x columns)
+_CHUNK = 8_000
 
 
 def _combine(x: np.ndarray, basis: np.ndarray) -> np.ndarray:
@@ -100,6 +104,392 @@ def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
         return out
 
 
+def _entries(E: np.ndarray) -> list[list[tuple[int, int, complex]]]:
+    """The nonzero entries (a, b, E_k[a, b]) of each basis matrix of E (K, N, N)."""
+    out: list[list[tuple[int, int, complex]]] = [[] for _ in range(E.shape[0])]
+    for k, a, b in zip(*np.nonzero(E), strict=True):
+        out[k].append((int(a), int(b), complex(E[k, a, b])))
+    return out
+
+
+_H = np.sqrt(0.5)
+
+
+class _Layout:
+    """One basis (D's or G's) in terms of the elementary directions of its entries.
+
+    The directions are e_a e_a^T on the diagonal entries ("diag") and, on each entry (a, b)
+    above the diagonal, h (e_ab + e_ba) ("re") and j h (e_ab - e_ba) ("im"), h = sqrt(1/2):
+    the repeated scalars' basis matrices are such directions, and a full block's I / sqrt(n)
+    is a combination of diagonal ones. ``supported`` is False for any other basis.
+
+    Attributes
+    ----------
+    diag : ndarray of int, shape (nd,)
+        The slots of the diagonal entries.
+    upper : ndarray of int, shape (nu, 2)
+        The entries (a, b), a < b.
+    one, one_at : ndarray of int
+        The parameters that are one direction (coefficient 1), and that direction's index in
+        the layout [diag, re, im] (size nd + 2 nu).
+    wide, wide_map : ndarray
+        The other parameters and their rows of coefficients on the directions.
+    """
+
+    def __init__(self, E: np.ndarray) -> None:
+        rows = _entries(E)
+        diag: dict[int, int] = {}
+        upper: dict[tuple[int, int], int] = {}
+        kinds: list[tuple[str, object, complex]] = []
+        self.supported = True
+        for entries in rows:
+            if all(a == b for a, b, _ in entries):
+                for a, _, _ in entries:
+                    diag.setdefault(a, len(diag))
+                kinds.append(("diag", [(a, c) for a, _, c in entries], 1.0))
+                continue
+            if len(entries) != 2:
+                self.supported = False
+                break
+            (a, b, c), (a2, b2, c2) = sorted(entries)
+            if (a2, b2) != (b, a) or not np.isclose(abs(c), _H) or not np.isclose(c2, np.conj(c)):
+                self.supported = False
+                break
+            upper.setdefault((a, b), len(upper))
+            if np.isclose(c, _H):
+                kinds.append(("re", (a, b), 1.0))
+            elif np.isclose(c, 1j * _H):
+                kinds.append(("im", (a, b), 1.0))
+            else:
+                self.supported = False
+                break
+        self.diag = np.array(list(diag), dtype=int)
+        self.upper = np.array(list(upper), dtype=int).reshape(-1, 2)
+        nd, nu = self.diag.size, len(upper)
+        self.size = nd + 2 * nu
+        one, one_at, wide, wide_map = [], [], [], []
+        if self.supported:
+            for k, (kind, where, _) in enumerate(kinds):
+                if kind == "re":
+                    one.append(k)
+                    one_at.append(nd + upper[where])
+                elif kind == "im":
+                    one.append(k)
+                    one_at.append(nd + nu + upper[where])
+                elif len(where) == 1 and np.isclose(where[0][1], 1.0):
+                    one.append(k)
+                    one_at.append(diag[where[0][0]])
+                else:
+                    row = np.zeros(self.size)
+                    for a, c in where:
+                        if abs(np.imag(c)) > 1e-15:
+                            self.supported = False
+                        row[diag[a]] += np.real(c)
+                    wide.append(k)
+                    wide_map.append(row)
+        self.count = len(rows)
+        self.one, self.one_at = np.array(one, dtype=int), np.array(one_at, dtype=int)
+        self.wide = np.array(wide, dtype=int)
+        self.wide_map = np.array(wide_map).reshape(-1, self.size)
+
+    @property
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(a, b) of the row entries: the diagonal ones, then those above."""
+        return (
+            np.concatenate([self.diag, self.upper[:, 0]]),
+            np.concatenate([self.diag, self.upper[:, 1]]),
+        )
+
+    @property
+    def columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """(a, b) of the column entries: the diagonal ones, those above, their transposes."""
+        a, b = self.rows
+        return np.concatenate([a, self.upper[:, 1]]), np.concatenate([b, self.upper[:, 0]])
+
+
+def _real_block(
+    H: np.ndarray, rows: _Layout, cols: _Layout, out: np.ndarray, rotate: bool = False
+) -> None:
+    """The real Hessian block (rows' directions x cols') from H (S, rows' row entries, cols'
+    column entries) over elementary matrices, H[o, q] = tr(W dZ_o W dZ_q).
+
+    Where dZ_(b,a) = dZ_(a,b)^H (every direction here), H[pi o, pi q] = conj(H[o, q]) for the
+    transposition pi, which gives the rows of the transposed entries: with h^2 = 1/2,
+    H(re_o, re_q) = Re(H[o, q] + H[o, pi q]), H(re_o, im_q) = -Im(H[o, q] - H[o, pi q]),
+    H(im_o, re_q) = -Im(H[o, q] + H[o, pi q]), H(im_o, im_q) = -Re(H[o, q] - H[o, pi q]), and on a
+    diagonal o or q the factors sqrt(2) Re, -sqrt(2) Im. ``rotate``: H holds j times the forms
+    (Re(-j z) = Im z, Im(-j z) = -Re z).
+    """
+    real, imag = (np.imag, lambda z: -np.real(z)) if rotate else (np.real, np.imag)
+    nd, nu = rows.diag.size, rows.upper.shape[0]
+    md, mu = cols.diag.size, cols.upper.shape[0]
+    r2 = np.sqrt(2.0)
+    cd = H[..., :md]
+    out[..., :nd, :md] = real(cd[..., :nd, :])
+    out[..., nd : nd + nu, :md] = r2 * real(cd[..., nd:, :])
+    out[..., nd + nu :, :md] = -r2 * imag(cd[..., nd:, :])
+    if mu:
+        up, low = H[..., md : md + mu], H[..., md + mu :]
+        total, diff = up + low, up - low
+        out[..., :nd, md : md + mu] = _H * real(total[..., :nd, :])
+        out[..., :nd, md + mu :] = -_H * imag(diff[..., :nd, :])
+        out[..., nd : nd + nu, md : md + mu] = real(total[..., nd:, :])
+        out[..., nd : nd + nu, md + mu :] = -imag(diff[..., nd:, :])
+        out[..., nd + nu :, md : md + mu] = -imag(total[..., nd:, :])
+        out[..., nd + nu :, md + mu :] = -real(diff[..., nd:, :])
+
+
+def _real_gradient(g: np.ndarray, layout: _Layout) -> np.ndarray:
+    """-Re sum_e c_e g_e per direction from g over the row entries, g[pi o] = conj(g[o])."""
+    nd = layout.diag.size
+    up = g[:, nd:]
+    return np.concatenate(
+        [-np.real(g[:, :nd]), -np.sqrt(2.0) * np.real(up), np.sqrt(2.0) * np.imag(up)], axis=1
+    )
+
+
+class _Collapse:
+    """From the directions of [D layout, G layout] to the parameters (Scalings' order)."""
+
+    def __init__(self, layouts: list[_Layout]) -> None:
+        offsets = np.cumsum([0] + [lay.size for lay in layouts])
+        counts = np.cumsum([0] + [lay.count for lay in layouts])
+        self.size, self.count = int(offsets[-1]), int(counts[-1])
+        one = [lay.one + c0 for lay, c0 in zip(layouts, counts, strict=False)]
+        at = [lay.one_at + o0 for lay, o0 in zip(layouts, offsets, strict=False)]
+        self.one, self.one_at = np.concatenate(one), np.concatenate(at)
+        wide, rows = [], []
+        for lay, c0, o0 in zip(layouts, counts, offsets, strict=False):
+            for k, row in zip(lay.wide, lay.wide_map, strict=True):
+                full = np.zeros(self.size)
+                full[o0 : o0 + lay.size] = row
+                wide.append(k + c0)
+                rows.append(full)
+        self.wide = np.array(wide, dtype=int)
+        self.wide_map = np.array(rows).reshape(-1, self.size)
+        # parameter k is row order[k] of [one..., wide...]
+        order = np.empty(self.count, dtype=int)
+        order[np.concatenate([self.one, self.wide])] = np.arange(self.count)
+        self.order = order
+        if not self.wide.size:
+            # one take of the flattened Hessian
+            self.flat = (
+                self.one_at[order][:, None] * self.size + self.one_at[order][None, :]
+            ).ravel()
+
+    def gradient(self, g: np.ndarray) -> np.ndarray:
+        if not self.wide.size:
+            return g[:, self.one_at[self.order]]
+        return np.concatenate([g[:, self.one_at], g @ self.wide_map.T], axis=1)[:, self.order]
+
+    def hessian(self, H: np.ndarray) -> np.ndarray:
+        S = H.shape[0]
+        if not self.wide.size:
+            return np.take(H.reshape(S, -1), self.flat, axis=1).reshape(S, self.count, self.count)
+        rows = np.concatenate([np.take(H, self.one_at, axis=1), self.wide_map @ H], axis=1)
+        both = np.concatenate([np.take(rows, self.one_at, axis=2), rows @ self.wide_map.T], axis=2)
+        return both[:, self.order][:, :, self.order]
+
+
+class _EntryTerms:
+    """Gradient and Hessian of -log det Z for Z = lev D(x) - A(x) (or Z = D(x)), gathered from
+    the entries of W = Z^-1, M W and M W M^H: no dZ_k.
+
+    With C = [sqrt(lev) I; M] (2N x N), dZ = C^H E~ C for E~ = diag(E, -E) on a D basis matrix
+    E and E~ = [[0, -j F], [j F, 0]] / sqrt(lev) on a G one, so tr(W dZ_k W dZ_l) =
+    tr(E~_k X E~_l X) with X = C W C^H = [[lev W, sqrt(lev) W M^H], [sqrt(lev) M W, M W M^H]],
+    and on elementary matrices tr(e_a e_b^T U e_c e_d^T V) = U_bc V_da: the Hessian over the
+    entries (a, b) of the bases is sums of products of the blocks X_ij gathered at (b, c) and
+    (d, a), O(K^2) per matrix against the dense path's O(K^2 N^2). Only the rows of the diagonal
+    entries and of those above it are formed (:func:`_real_block`). The G parameters' rows and
+    columns are scaled by 1 / sqrt(lev) at the end.
+
+    Parameters
+    ----------
+    D, G : ndarray, shapes (K_D, N, N), (K_G, N, N)
+        The bases; ``plain=True`` takes Z = D(x) (G unused, W the inverse of D).
+    """
+
+    def __init__(self, D: np.ndarray, G: np.ndarray, plain: bool = False) -> None:
+        self.plain = plain
+        self.layouts = [_Layout(D)] + ([] if plain or G.shape[0] == 0 else [_Layout(G)])
+        self.supported = all(lay.supported for lay in self.layouts)
+        if not self.supported:
+            return
+        self.n_d, self.n_g = D.shape[0], 0 if plain else G.shape[0]
+        self.N = N = D.shape[-1]
+        self.collapse = _Collapse(self.layouts)
+        span = N if plain else 2 * N
+        # flat indices in X (span x span) of X_ij[b_o, a_q] (G) and X_ij[b_q, a_o] (its partner)
+        blocks = [(0, 0)] if plain else [(0, 0), (0, 1), (1, 0), (1, 1)]
+        self.gathers = {}
+        for x, rows in enumerate(self.layouts):
+            for y, cols in enumerate(self.layouts):
+                ra, rb = rows.rows
+                ca, cb = cols.columns
+                index = []
+                for i, j in blocks:
+                    index.append((rb[:, None] + i * N) * span + ca[None, :] + j * N)
+                    index.append((cb[None, :] + i * N) * span + ra[:, None] + j * N)
+                self.gathers[x, y] = np.stack(index)
+        # D and G on the same entries (every block real): one gather serves the four blocks
+        self.shared = len(self.layouts) > 1 and all(
+            np.array_equal(self.gathers[0, 0], index) for index in self.gathers.values()
+        )
+        if self.shared:
+            # (g, t) x (Y+, Y-, Z+, Z-) in the four N x N combinations of _shared_blocks
+            ra, rb = self.layouts[0].rows
+            ca, cb = self.layouts[0].columns
+            self.shared_index = np.stack(
+                [
+                    rb[None, :, None] * N + ca[None, None, :] + np.arange(4)[:, None, None] * N * N,
+                    cb[None, None, :] * N + ra[None, :, None] + np.arange(4)[:, None, None] * N * N,
+                ]
+            )
+        ra, rb = self.layouts[0].rows
+        self.at = [(rb + i * N) * span + ra + j * N for i, j in blocks]
+        if len(self.layouts) > 1:
+            ga, gb = self.layouts[1].rows
+            self.at_g = [(gb + i * N) * span + ga + j * N for i, j in blocks]
+
+    def _shared_blocks(self, flat: np.ndarray, H: np.ndarray, starts: np.ndarray) -> None:
+        """The four blocks (DD, DG, GD, GG) where D and G have the same entries, from eight
+        products instead of sixteen.
+
+        With Y+- = (X00 +- X11) / sqrt(2), Z+- = (X01 +- X10) / sqrt(2), each gathered as g (at
+        (b_o, a_q)) and t (at (b_q, a_o)): DD = u + v and GG = u - v for u = gY+ tY+ - gZ+ tZ+,
+        v = gY- tY- + gZ- tZ-; DG = -j (e - f) and GD = -j (-e - f) for e = gY+ tZ+ - gZ+ tY+,
+        f = gY- tZ- + gZ- tY- (expand X00 = (Y+ + Y-) / sqrt(2), ... in the sixteen-product forms
+        of ``terms``).
+        """
+        S = flat.shape[0]
+        N2 = self.N * self.N
+        X = flat.reshape(S, 2, self.N, 2, self.N)
+        r = np.sqrt(0.5)
+        combos = np.empty((S, 4, self.N, self.N), dtype=complex)
+        combos[:, 0] = r * (X[:, 0, :, 0] + X[:, 1, :, 1])
+        combos[:, 1] = r * (X[:, 0, :, 0] - X[:, 1, :, 1])
+        combos[:, 2] = r * (X[:, 0, :, 1] + X[:, 1, :, 0])
+        combos[:, 3] = r * (X[:, 0, :, 1] - X[:, 1, :, 0])
+        index = self.shared_index
+        n_r, n_c = index.shape[2:]
+        F = np.take(combos.reshape(S, 4 * N2), index.reshape(2, -1), axis=1)
+        g = F[:, 0].reshape(S, 4, n_r, n_c)
+        t = F[:, 1].reshape(S, 4, n_r, n_c)
+        p1, p2, p3, p4 = (g[:, i] * t[:, i] for i in range(4))
+        u, v = p1 - p3, p2 + p4
+        blocks = np.empty((S, 2, 2, n_r, n_c), dtype=complex)
+        np.add(u, v, out=blocks[:, 0, 0])
+        np.subtract(u, v, out=blocks[:, 1, 1])
+        a, b = g[:, 0] * t[:, 2], g[:, 1] * t[:, 3]
+        c, d = g[:, 2] * t[:, 0], g[:, 3] * t[:, 1]
+        e, f = a - c, b + d
+        np.subtract(e, f, out=blocks[:, 0, 1])
+        blocks[:, 0, 1] *= -1j
+        np.add(e, f, out=blocks[:, 1, 0])
+        blocks[:, 1, 0] *= 1j
+        lay = self.layouts[0]
+        n = lay.size
+        # the four (n x n) blocks of H as one (S, 2, 2, n, n) view
+        view = H.reshape(S, 2, n, 2, n).swapaxes(2, 3)
+        _real_block(blocks, lay, lay, view)
+
+    def terms(
+        self, W: np.ndarray, M: np.ndarray | None = None, lev: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Gradient (S, K) and Hessian (S, K, K) of -log det Z at W = Z^-1 (Hermitian, S x N x
+        N); M (S, N, N) and the level lev (S,) > 0 unless ``plain``.
+
+        A few matrices at a time: the gathered products of a large structure then stay in the
+        cache (several times faster per matrix than the whole stack at once)."""
+        S = W.shape[0]
+        chunk = max(
+            1, _CHUNK // max(index.shape[-1] * index.shape[-2] for index in self.gathers.values())
+        )
+        if S <= chunk:
+            return self._terms(W, M, lev)
+        K = self.collapse.count
+        grad, hess = np.empty((S, K)), np.empty((S, K, K))
+        for i in range(0, S, chunk):
+            part = slice(i, i + chunk)
+            grad[part], hess[part] = self._terms(
+                W[part], None if M is None else M[part], None if lev is None else lev[part]
+            )
+        return grad, hess
+
+    def _terms(
+        self, W: np.ndarray, M: np.ndarray | None, lev: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        S, N = W.shape[0], self.N
+        if self.plain:
+            flat = W.reshape(S, N * N)
+        else:
+            P = M @ W
+            X = np.empty((S, 2 * N, 2 * N), dtype=complex)
+            X[:, :N, :N] = lev[:, None, None] * W
+            X[:, N:, :N] = np.sqrt(lev)[:, None, None] * P
+            X[:, :N, N:] = np.conj(np.swapaxes(X[:, N:, :N], 1, 2))
+            X[:, N:, N:] = P @ np.conj(np.swapaxes(M, 1, 2))
+            flat = X.reshape(S, 4 * N * N)
+        sizes = [lay.size for lay in self.layouts]
+        H = np.empty((S, sum(sizes), sum(sizes)))
+        starts = np.cumsum([0, *sizes])
+        if self.shared:
+            self._shared_blocks(flat, H, starts)
+        for (x, y), index in [] if self.shared else self.gathers.items():
+            n_r, n_c = index.shape[1:]
+            F = np.take(flat, index.reshape(-1, n_r * n_c), axis=1).reshape(S, -1, n_r, n_c)
+            rotate = False
+            if self.plain:
+                block = F[:, 0] * F[:, 1]
+            else:
+                # F[:, 2 i] = X_ij[b_o, a_q], F[:, 2 i + 1] = X_ij[b_q, a_o] for ij = 00 01 10 11
+                g00, t00, g01, t01, g10, t10, g11, t11 = np.moveaxis(F, 1, 0)
+                if (x, y) == (0, 0):
+                    terms = ((g00, t00, 1), (g11, t11, 1), (g01, t10, -1), (g10, t01, -1))
+                elif (x, y) == (1, 1):
+                    terms = ((g11, t00, 1), (g00, t11, 1), (g10, t10, -1), (g01, t01, -1))
+                else:
+                    # the D-G blocks are -j times these
+                    rotate = True
+                    if (x, y) == (0, 1):
+                        terms = ((g00, t10, 1), (g01, t00, -1), (g10, t11, -1), (g11, t01, 1))
+                    else:
+                        terms = ((t00, g10, 1), (t01, g00, -1), (t10, g11, -1), (t11, g01, 1))
+                block = np.multiply(terms[0][0], terms[0][1])
+                work = np.empty_like(block)
+                for u, v, sign in terms[1:]:
+                    np.multiply(u, v, out=work)
+                    if sign > 0:
+                        block += work
+                    else:
+                        block -= work
+            _real_block(
+                block,
+                self.layouts[x],
+                self.layouts[y],
+                H[:, starts[x] : starts[x + 1], starts[y] : starts[y + 1]],
+                rotate,
+            )
+        if self.plain:
+            g = [np.take(flat, self.at[0], axis=1)]
+        else:
+            g = [np.take(flat, self.at[0], axis=1) - np.take(flat, self.at[3], axis=1)]
+            if len(self.layouts) > 1:
+                y01, y10 = (np.take(flat, self.at_g[i], axis=1) for i in (1, 2))
+                g.append(1j * (y01 - y10))
+        grad = np.concatenate(
+            [_real_gradient(gi, lay) for gi, lay in zip(g, self.layouts, strict=True)], axis=1
+        )
+        grad, hess = self.collapse.gradient(grad), self.collapse.hessian(H)
+        if self.n_g:
+            s = 1.0 / np.sqrt(lev)
+            grad[:, self.n_d :] *= s[:, None]
+            hess[:, self.n_d :, :] *= s[:, None, None]
+            hess[:, :, self.n_d :] *= s[:, None, None]
+        return grad, hess
+
+
 class _Basis:
     """The scalings as dense matrices, with the barrier terms of D > 0 and |G| bounded."""
 
@@ -114,6 +504,14 @@ class _Basis:
             (blk.size, (ds.start, ds.stop), self.D[ds][:, blk.slots, blk.slots])
             for blk, ds, _ in scalings.blocks
         ]
+        K, N = self.n_d + self.n_g, scalings.size
+        # the entries' path where the dense one costs more (its products are K^2 N^2 per
+        # matrix against about 20 K^2 for the gathers; LAPACK's overhead rules small ones)
+        self.sparse = K * K * N * N > _SPARSE_ABOVE
+        if self.sparse:
+            self.log_det = _EntryTerms(self.D, self.G)
+            self.positivity = _EntryTerms(self.D, self.G, plain=True)
+            self.sparse = self.log_det.supported
         identity = np.eye(scalings.size, dtype=complex)[None]
         self.identity = np.concatenate(
             [scalings.d_coordinates(identity), np.zeros((1, self.n_g))], axis=1
@@ -124,7 +522,13 @@ class _Basis:
         S = x.shape[0]
         grad = np.zeros((S, self.n_d + self.n_g))
         hess = np.zeros((S, self.n_d + self.n_g, self.n_d + self.n_g))
-        for size, (k0, k1), E in self.blocks:
+        if self.sparse:
+            # every block at once: D is block diagonal, and so is its inverse
+            D = hermitian(_combine(x[:, : self.n_d], self.D))
+            grad[:, : self.n_d], hess[:, : self.n_d, : self.n_d] = self.positivity.terms(
+                hermitian(_inverse(D))
+            )
+        for size, (k0, k1), E in [] if self.sparse else self.blocks:
             if k1 - k0 == 1:
                 # D = x E with E = I / sqrt(size): -log det = -size log x + const
                 grad[:, k0] = -size / x[:, k0]
@@ -147,6 +551,12 @@ class _Basis:
     def matrices(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """D and G (S, N, N) for parameters x (S, n_d + n_g)."""
         return _combine(x[:, : self.n_d], self.D), _combine(x[:, self.n_d :], self.G)
+
+    def lmi(self, M: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A = M^H D M + j (G M - M^H G) (Hermitian part) and D for parameters x."""
+        D, G = self.matrices(x)
+        MH = np.conj(np.swapaxes(M, -1, -2))
+        return hermitian(MH @ D @ M + 1j * (G @ M - MH @ G)), D
 
 
 def _dual_bound(M: np.ndarray, Z: np.ndarray, basis: _Basis) -> np.ndarray:
@@ -224,21 +634,34 @@ def minimise_by_centres(
         AG = 1j * (basis.G[None] @ Mc[:, None] - MH[:, None] @ basis.G[None])
         return np.concatenate([AD, AG], axis=1)
 
-    def bound_at(A_b: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    def bound_at(A_b: np.ndarray | None, Mi: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """The bound at parameters xi, from the derivatives A_b (dense) or from M (sparse)."""
+        if A_b is None:
+            return _max_generalised_eigenvalue(*basis.lmi(Mi, xi))
         A = hermitian(_combine(xi, A_b))
         return _max_generalised_eigenvalue(A, _combine(xi[:, :n_d], basis.D))
+
+    def slack(A_b: np.ndarray | None, Mi: np.ndarray, xi: np.ndarray, lev: np.ndarray):
+        """Z = lev D(x) - A(x), Hermitian."""
+        if A_b is None:
+            A, D = basis.lmi(Mi, xi)
+            return hermitian(lev[:, None, None] * D - A)
+        dZ = -A_b
+        dZ[:, :n_d] += lev[:, None, None, None] * basis.D[None]
+        return hermitian(_combine(xi, dZ))
 
     # the method is tuned for a bound of about 1 at the start: M / sqrt(bound) (G with it)
     x = np.tile(basis.identity, (S, 1))
     x[:, n_d:] = g0
-    start = bound_at(derivatives(M), x)
+    sparse = basis.sparse
+    start = bound_at(None if sparse else derivatives(M), M, x)
     scale = np.sqrt(np.where(np.isfinite(start) & (start > 0), start, 1.0))
     Mc = M / scale[:, None, None]
     x[:, n_d:] /= scale[:, None]
     lower = lower / scale
-    A_basis = derivatives(Mc)
-    K = A_basis.shape[1]
-    best = bound_at(A_basis, x)
+    A_basis = None if sparse else derivatives(Mc)
+    K = basis.n_d + basis.n_g
+    best = bound_at(A_basis, Mc, x)
     best_D, best_G = basis.matrices(x)
     # T: the recentring so far (M's coordinates -> the current ones)
     T = np.broadcast_to(np.eye(N, dtype=complex), (S, N, N)).copy()
@@ -251,14 +674,23 @@ def minimise_by_centres(
     for iteration in range(max_iterations):
         if active.size == 0:
             break
-        xa, lev, Aa = x[active], level[active], A_basis[active]
-        dZ = -Aa
-        dZ[:, :n_d] += lev[:, None, None, None] * basis.D[None]
+        xa, lev, Ma = x[active], level[active], Mc[active]
+        Aa = None if sparse else A_basis[active]
+        if not sparse:
+            dZ = -Aa
+            dZ[:, :n_d] += lev[:, None, None, None] * basis.D[None]
         todo = np.arange(len(active))
         for _newton in range(_NEWTON_STEPS):
-            xt, dZt = xa[todo], dZ[todo]
-            Z = _combine(xt, dZt)  # lev D(x) - A(x), both linear in x
-            grad, hess = _log_det_terms(hermitian(Z), dZt)
+            xt = xa[todo]
+            if sparse:
+                # Z = lev D(x) - A(x), and the terms from the entries of Z^-1, M Z^-1, ...
+                Mt, lt = Ma[todo], lev[todo]
+                W = hermitian(_inverse(slack(None, Mt, xt, lt)))
+                grad, hess = basis.log_det.terms(W, Mt, lt)
+            else:
+                dZt = dZ[todo]
+                Z = _combine(xt, dZt)  # lev D(x) - A(x), both linear in x
+                grad, hess = _log_det_terms(hermitian(Z), dZt)
             grad *= _WEIGHT * N
             hess *= _WEIGHT * N
             g2, h2 = basis.positivity_terms(xt, radius2[active[todo]])
@@ -279,7 +711,7 @@ def minimise_by_centres(
             todo = todo[usable & (decrement >= _CENTRING)]
             if todo.size == 0:
                 break
-        lam = bound_at(Aa, xa)
+        lam = bound_at(Aa, Ma, xa)
         # a bound below the lower bound on mu is rounding in the recentred coordinates (they
         # can span many decades): that point proves nothing, and the entry stops there
         lost = ~np.isfinite(lam) | ((lower[active] > 0) & (lam < lower[active] ** 2 * (1 - 1e-9)))
@@ -292,7 +724,7 @@ def minimise_by_centres(
         best_D[keep] = (TaH @ Dn @ Ta)[improved]
         best_G[keep] = (TaH @ Gn @ Ta)[improved]
         if basis.n_g == 0:
-            dual = _dual_bound(Mc[active], hermitian(_combine(xa, dZ)), basis)
+            dual = _dual_bound(Ma, slack(Aa, Ma, xa, lev), basis)
             proved = best[active] - dual <= tol * np.abs(best[active])
         else:
             proved = np.zeros(len(active), dtype=bool)
@@ -331,5 +763,6 @@ def minimise_by_centres(
             x[active_r, n_d:] = scalings.g_coordinates(hermitian(Rinv @ Gn @ Rinv))
             # the bound on G moves with the coordinates
             radius2[active_r] = _G_RADIUS2 * np.maximum(1.0, np.sum(x[active_r, n_d:] ** 2, axis=1))
-        A_basis[active_r] = derivatives(Mc[active_r])
+        if not sparse:
+            A_basis[active_r] = derivatives(Mc[active_r])
     return best * scale**2, best_D, best_G * scale[:, None, None]
