@@ -34,9 +34,9 @@ _STALL_ITERATIONS = 5
 # |G parameters|^2 below this (times the start's) keeps the feasible set bounded
 _G_RADIUS2 = 1e8
 # K^2 N^2 above which the gradient and Hessian are gathered from entries (see _Basis)
-_SPARSE_ABOVE = 40_000
-# gathered entries per call of _EntryTerms._terms (matrices x rows x columns)
-_CHUNK = 8_000
+_SPARSE_ABOVE = 100_000
+# gathered entries per call of _EntryTerms._terms (a larger stack leaves the cache)
+_CHUNK = 32_000
 
 
 def _combine(x: np.ndarray, basis: np.ndarray) -> np.ndarray:
@@ -337,7 +337,7 @@ class _EntryTerms:
             np.array_equal(self.gathers[0, 0], index) for index in self.gathers.values()
         )
         if self.shared:
-            # (g, t) x (Y+, Y-, Z+, Z-) in the four N x N combinations of _shared_blocks
+            # (g, t) x (Y+, Y-, Z+, Z-) in the four N x N combinations of _shared_terms
             ra, rb = self.layouts[0].rows
             ca, cb = self.layouts[0].columns
             self.shared_index = np.stack(
@@ -346,53 +346,112 @@ class _EntryTerms:
                     cb[None, None, :] * N + ra[None, :, None] + np.arange(4)[:, None, None] * N * N,
                 ]
             )
+            self._shared_layout()
         ra, rb = self.layouts[0].rows
         self.at = [(rb + i * N) * span + ra + j * N for i, j in blocks]
         if len(self.layouts) > 1:
             ga, gb = self.layouts[1].rows
             self.at_g = [(gb + i * N) * span + ga + j * N for i, j in blocks]
 
-    def _shared_blocks(self, flat: np.ndarray, H: np.ndarray, starts: np.ndarray) -> None:
-        """The four blocks (DD, DG, GD, GG) where D and G have the same entries, from eight
-        products instead of sixteen.
+    def _shared_layout(self) -> None:
+        """Where each (parameter, parameter) entry of the Hessian and each gradient entry is
+        read in the real view of _shared_terms' arrays, and with which factor."""
+        lay = self.layouts[0]
+        nd, nu = lay.diag.size, lay.upper.shape[0]
+        n_r, n_c = nd + nu, nd + 2 * nu
+        direction = np.empty(lay.count, dtype=int)
+        direction[lay.one] = lay.one_at
+        kind = np.where(direction < nd, 0, np.where(direction < nd + nu, 1, 2))
+        row = np.where(kind == 0, direction, nd + (direction - nd) % max(nu, 1))
+        # each parameter twice: D's then G's
+        kind, row = np.tile(kind, 2), np.tile(row, 2)
+        x = np.repeat([0, 1], lay.count)
+        upper = row - nd
+        # its column among [diagonal, total, difference] (see _real_block)
+        columns = np.stack([row, nd + upper, nd + nu + upper])
+        h, r2 = _H, np.sqrt(2.0)
+        select = np.array([[0, 1, 2], [0, 1, 2], [0, 1, 2]])
+        part = np.array([[0, 0, 1], [0, 0, 1], [1, 1, 0]])
+        factor = np.array([[1.0, h, -h], [r2, 1.0, -1.0], [-r2, -1.0, -1.0]])
+        kr, kc = kind[:, None], kind[None, :]
+        col = columns[select[kr, kc], np.arange(kind.size)[None, :]]
+        self.hess_at = (
+            ((((x[:, None] * 2 + x[None, :]) * n_r + row[:, None]) * n_c + col) * 2) + part[kr, kc]
+        ).ravel()
+        self.hess_factor = factor[kr, kc].ravel()
+        # gradient: c0 = (lev W - R)[b, a] / sqrt(2), c1 = sqrt(lev) (Q - P)[b, a] / sqrt(2)
+        g_part = np.array([[0, 0, 1], [1, 1, 0]])
+        g_factor = np.array([[-r2, -2.0, 2.0], [r2, 2.0, 2.0]])
+        self.grad_at = ((x * n_r + row) * 2 + g_part[x, kind]).ravel()
+        self.grad_factor = g_factor[x, kind]
+        ra, rb = lay.rows
+        self.grad_index = np.stack(
+            [rb * self.N + ra + self.N * self.N, rb * self.N + ra + 3 * self.N * self.N]
+        )
+
+    def _shared_terms(
+        self, W: np.ndarray, M: np.ndarray, lev: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``_terms`` where D and G have the same entries (every block real), from eight
+        products instead of sixteen, and one gather of their real and imaginary parts into the
+        parameters' order (with the factors of _real_block, and 1 / sqrt(lev) on G's).
 
         With Y+- = (X00 +- X11) / sqrt(2), Z+- = (X01 +- X10) / sqrt(2), each gathered as g (at
         (b_o, a_q)) and t (at (b_q, a_o)): DD = u + v and GG = u - v for u = gY+ tY+ - gZ+ tZ+,
-        v = gY- tY- + gZ- tZ-; DG = -j (e - f) and GD = -j (-e - f) for e = gY+ tZ+ - gZ+ tY+,
+        v = gY- tY- + gZ- tZ-; DG = -j (e - f) and GD = j (e + f) for e = gY+ tZ+ - gZ+ tY+,
         f = gY- tZ- + gZ- tY- (expand X00 = (Y+ + Y-) / sqrt(2), ... in the sixteen-product forms
-        of ``terms``).
-        """
-        S = flat.shape[0]
-        N2 = self.N * self.N
-        X = flat.reshape(S, 2, self.N, 2, self.N)
-        r = np.sqrt(0.5)
-        combos = np.empty((S, 4, self.N, self.N), dtype=complex)
-        combos[:, 0] = r * (X[:, 0, :, 0] + X[:, 1, :, 1])
-        combos[:, 1] = r * (X[:, 0, :, 0] - X[:, 1, :, 1])
-        combos[:, 2] = r * (X[:, 0, :, 1] + X[:, 1, :, 0])
-        combos[:, 3] = r * (X[:, 0, :, 1] - X[:, 1, :, 0])
+        of ``_terms``)."""
+        S, N = W.shape[0], self.N
+        h = _H
+        P = M @ W
+        R = P @ np.conj(np.swapaxes(M, 1, 2))
+        Q = np.conj(np.swapaxes(P, 1, 2))
+        lW = lev[:, None, None] * W
+        root = np.sqrt(lev)
+        rh = (h * root)[:, None, None]
+        combos = np.empty((S, 4, N, N), dtype=complex)
+        np.add(lW, R, out=combos[:, 0])
+        np.subtract(lW, R, out=combos[:, 1])
+        np.add(Q, P, out=combos[:, 2])
+        np.subtract(Q, P, out=combos[:, 3])
+        combos[:, :2] *= h
+        combos[:, 2:] *= rh[:, None]
+        flat = combos.reshape(S, 4 * N * N)
         index = self.shared_index
         n_r, n_c = index.shape[2:]
-        F = np.take(combos.reshape(S, 4 * N2), index.reshape(2, -1), axis=1)
+        F = np.take(flat, index.reshape(2, -1), axis=1)
         g = F[:, 0].reshape(S, 4, n_r, n_c)
         t = F[:, 1].reshape(S, 4, n_r, n_c)
-        p1, p2, p3, p4 = (g[:, i] * t[:, i] for i in range(4))
-        u, v = p1 - p3, p2 + p4
         blocks = np.empty((S, 2, 2, n_r, n_c), dtype=complex)
+        u = g[:, 0] * t[:, 0]
+        u -= g[:, 2] * t[:, 2]
+        v = g[:, 1] * t[:, 1]
+        v += g[:, 3] * t[:, 3]
         np.add(u, v, out=blocks[:, 0, 0])
         np.subtract(u, v, out=blocks[:, 1, 1])
-        a, b = g[:, 0] * t[:, 2], g[:, 1] * t[:, 3]
-        c, d = g[:, 2] * t[:, 0], g[:, 3] * t[:, 1]
-        e, f = a - c, b + d
+        e = g[:, 0] * t[:, 2]
+        e -= g[:, 2] * t[:, 0]
+        f = g[:, 1] * t[:, 3]
+        f += g[:, 3] * t[:, 1]
         np.subtract(e, f, out=blocks[:, 0, 1])
-        blocks[:, 0, 1] *= -1j
         np.add(e, f, out=blocks[:, 1, 0])
-        blocks[:, 1, 0] *= 1j
-        lay = self.layouts[0]
-        n = lay.size
-        # the four (n x n) blocks of H as one (S, 2, 2, n, n) view
-        view = H.reshape(S, 2, n, 2, n).swapaxes(2, 3)
-        _real_block(blocks, lay, lay, view)
+        s = 1.0 / root
+        blocks[:, 0, 1] *= (-1j * s)[:, None, None]
+        blocks[:, 1, 0] *= (1j * s)[:, None, None]
+        blocks[:, 1, 1] *= (s * s)[:, None, None]
+        # columns: diagonal, above (-> their sum with the transposes), transposes (-> difference)
+        nd, nu = self.layouts[0].diag.size, self.layouts[0].upper.shape[0]
+        up, low = blocks[..., nd : nd + nu], blocks[..., nd + nu :]
+        total = up + low
+        np.subtract(up, low, out=low)
+        up[...] = total
+        hess = np.take(blocks.reshape(S, -1).view(float), self.hess_at, axis=1)
+        hess *= self.hess_factor
+        K = 2 * self.layouts[0].count
+        c = np.take(flat, self.grad_index, axis=1)
+        grad = np.take(c.reshape(S, -1).view(float), self.grad_at, axis=1) * self.grad_factor
+        grad[:, self.n_d :] *= s[:, None]
+        return grad, hess.reshape(S, K, K)
 
     def terms(
         self, W: np.ndarray, M: np.ndarray | None = None, lev: np.ndarray | None = None
@@ -403,9 +462,11 @@ class _EntryTerms:
         A few matrices at a time: the gathered products of a large structure then stay in the
         cache (several times faster per matrix than the whole stack at once)."""
         S = W.shape[0]
-        chunk = max(
-            1, _CHUNK // max(index.shape[-1] * index.shape[-2] for index in self.gathers.values())
-        )
+        if self.shared:
+            entries = self.shared_index.size
+        else:
+            entries = max(index.size for index in self.gathers.values())
+        chunk = max(1, _CHUNK // entries)
         if S <= chunk:
             return self._terms(W, M, lev)
         K = self.collapse.count
@@ -420,6 +481,8 @@ class _EntryTerms:
     def _terms(
         self, W: np.ndarray, M: np.ndarray | None, lev: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
+        if self.shared:
+            return self._shared_terms(W, M, lev)
         S, N = W.shape[0], self.N
         if self.plain:
             flat = W.reshape(S, N * N)
@@ -434,9 +497,7 @@ class _EntryTerms:
         sizes = [lay.size for lay in self.layouts]
         H = np.empty((S, sum(sizes), sum(sizes)))
         starts = np.cumsum([0, *sizes])
-        if self.shared:
-            self._shared_blocks(flat, H, starts)
-        for (x, y), index in [] if self.shared else self.gathers.items():
+        for (x, y), index in self.gathers.items():
             n_r, n_c = index.shape[1:]
             F = np.take(flat, index.reshape(-1, n_r * n_c), axis=1).reshape(S, -1, n_r, n_c)
             rotate = False
