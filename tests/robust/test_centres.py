@@ -109,10 +109,11 @@ def _bound_at(M, D, G):
 
 @pytest.mark.parametrize("blocks", [[[3, 0], [2, 2]], [[-3, 0], [-2, 0]]], ids=str)
 def test_both_paths_of_the_method_of_centres(blocks, monkeypatch):
-    # the same method on both paths: without G scalings (complex blocks) rounding stays small and
-    # the bounds agree to ~1e-12; with G (real blocks) the recentred iteration amplifies rounding
-    # (the dense path itself moves by ~1e-3 under a 1e-16 change of M), so there each bound is
-    # checked by its own certificate, and the two within 1 %
+    # the same method on both paths. Without G scalings (complex blocks) rounding stays small
+    # and the bounds agree to ~1e-12. With G (real blocks) each recentred level amplifies
+    # rounding ~1000 times (the paths differ by 1e-15 after one level, 6e-9 after four), and
+    # after 40 levels the dense path itself moves by up to 60 % under a 1e-16 relative change of
+    # M: there each bound is checked by its own certificate only
     rng = np.random.default_rng(11)
     basis = Scalings(block_structure(blocks))
     N, S = basis.size, 6
@@ -132,8 +133,9 @@ def test_both_paths_of_the_method_of_centres(blocks, monkeypatch):
         assert np.all(proved <= bound * (1 + 1e-6))
         assert np.all(proved >= bound * (1 - 1e-4))
         found[name] = bound
-    rel = np.abs(found["entries"] - found["dense"]) / found["dense"]
-    assert np.max(rel) <= (1e-12 if basis.n_g == 0 else 1e-2)
+    if basis.n_g == 0:
+        rel = np.abs(found["entries"] - found["dense"]) / found["dense"]
+        assert np.max(rel) <= 1e-12
 
 
 def test_mu_on_the_entries_path_matches_the_dense_path(monkeypatch):
