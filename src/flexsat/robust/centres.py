@@ -13,6 +13,13 @@ Stopping: the dual matrix W = Z^-1 at a centre gives a lower bound on the optimu
 duality when the structure has no G scaling (:func:`_dual_bound`); with G scalings it is not
 one (W need not be orthogonal to the G directions), so there the iteration stops only where the
 bound has stalled, the level has met it, or the lower bound on mu meets it.
+
+Newton's steps need the gradient and Hessian of -log det(t D - A) and -log det D. On small
+structures they are formed densely (W dZ_k for every basis matrix, K^2 N^2 per matrix); where
+K^2 N^2 is large (a repeated scalar of 8 with full D and G: K = 136) they are gathered from the
+entries of W, M W and M W M^H (:class:`_EntryTerms`, O(K^2) per matrix): the same numbers,
+regrouped. With G scalings each recentred level amplifies rounding (about 1000x), so the two
+paths, like two roundings of M, end at different points of a flat optimum: both certified.
 """
 
 from __future__ import annotations
@@ -62,7 +69,8 @@ def _max_generalised_eigenvalue(A: np.ndarray, D: np.ndarray) -> np.ndarray:
 
 
 def _log_det_terms(Z: np.ndarray, dZ: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Gradient (S, K) and Hessian (S, K, K) of -log det Z(x), Z affine with dZ/dx_k = dZ[:, k]."""
+    """Gradient (S, K) and Hessian (S, K, K) of -log det Z(x), Z affine with dZ/dx_k = dZ[:, k]
+    (the dense path: P_k = Z^-1 dZ_k, grad_k = -tr P_k, H_kl = tr(P_k P_l))."""
     S, K, N, _ = dZ.shape
     W = _inverse(Z)
     # one (N x N) @ (N x K N) product per matrix: many stacked small products are slow
@@ -113,6 +121,8 @@ def _entries(E: np.ndarray) -> list[list[tuple[int, int, complex]]]:
 
 
 _H = np.sqrt(0.5)
+# a basis coefficient read as h, j h or 1 (Scalings writes them exactly)
+_EXACT = 1e-15
 
 
 class _Layout:
@@ -152,13 +162,13 @@ class _Layout:
                 self.supported = False
                 break
             (a, b, c), (a2, b2, c2) = sorted(entries)
-            if (a2, b2) != (b, a) or not np.isclose(abs(c), _H) or not np.isclose(c2, np.conj(c)):
+            if (a2, b2) != (b, a) or abs(c2 - np.conj(c)) > _EXACT:
                 self.supported = False
                 break
             upper.setdefault((a, b), len(upper))
-            if np.isclose(c, _H):
+            if abs(c - _H) <= _EXACT:
                 kinds.append(("re", (a, b), 1.0))
-            elif np.isclose(c, 1j * _H):
+            elif abs(c - 1j * _H) <= _EXACT:
                 kinds.append(("im", (a, b), 1.0))
             else:
                 self.supported = False
@@ -176,13 +186,13 @@ class _Layout:
                 elif kind == "im":
                     one.append(k)
                     one_at.append(nd + nu + upper[where])
-                elif len(where) == 1 and np.isclose(where[0][1], 1.0):
+                elif len(where) == 1 and abs(where[0][1] - 1.0) <= _EXACT:
                     one.append(k)
                     one_at.append(diag[where[0][0]])
                 else:
                     row = np.zeros(self.size)
                     for a, c in where:
-                        if abs(np.imag(c)) > 1e-15:
+                        if abs(np.imag(c)) > _EXACT:
                             self.supported = False
                         row[diag[a]] += np.real(c)
                     wide.append(k)
@@ -278,11 +288,13 @@ class _Collapse:
             ).ravel()
 
     def gradient(self, g: np.ndarray) -> np.ndarray:
+        """The parameters' gradient (S, K) from the directions' (S, size)."""
         if not self.wide.size:
             return g[:, self.one_at[self.order]]
         return np.concatenate([g[:, self.one_at], g @ self.wide_map.T], axis=1)[:, self.order]
 
     def hessian(self, H: np.ndarray) -> np.ndarray:
+        """The parameters' Hessian (S, K, K) from the directions' (S, size, size)."""
         S = H.shape[0]
         if not self.wide.size:
             return np.take(H.reshape(S, -1), self.flat, axis=1).reshape(S, self.count, self.count)
