@@ -42,8 +42,9 @@ _STALL_ITERATIONS = 5
 _G_RADIUS2 = 1e8
 # K^2 N^2 above which the gradient and Hessian are gathered from entries (see _Basis)
 _SPARSE_ABOVE = 100_000
-# gathered entries per call of _EntryTerms._terms (a larger stack leaves the cache)
-_CHUNK = 32_000
+# gathered entries per call of _EntryTerms._terms: two drive-angle matrices (0.088 ms each
+# against 0.100 one at a time and 0.17-0.45 three to twelve at a time: they leave the cache)
+_CHUNK = 48_000
 
 
 def _combine(x: np.ndarray, basis: np.ndarray) -> np.ndarray:
