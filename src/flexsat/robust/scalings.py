@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
 from flexsat.robust.blocks import BlockStructure
 
@@ -65,13 +66,6 @@ class _Entries:
         """(N * N, n_entries): puts entries at their (a, b) position of a flattened matrix."""
         R = np.zeros((self.size * self.size, self.param.size))
         R[self.a * self.size + self.b, np.arange(self.param.size)] = 1.0
-        return R
-
-    @property
-    def place_rows(self) -> np.ndarray:
-        """(count * N, n_entries): puts entries at (param, a) of a flattened (count, N) array."""
-        R = np.zeros((self.count * self.size, self.param.size))
-        R[self.param * self.size + self.a, np.arange(self.param.size)] = 1.0
         return R
 
     def dense(self) -> np.ndarray:
@@ -158,7 +152,20 @@ class Scalings:
         self._reduce_d = self._d.reduce
         self._reduce_g = self._g.reduce
         self._place_d, self._place_g = self._d.place, self._g.place
-        self._rows_d = self._d.place_rows
+        # where each parameter's entries start (they are listed parameter by parameter), for
+        # the forms summed by parameter
+        self._starts_d, self._starts_g = (
+            np.searchsorted(e.param, np.arange(e.count)) for e in (self._d, self._g)
+        )
+        # the forms' sums by parameter: the indicator product where a parameter has more than
+        # two entries, None (sums of consecutive pairs) otherwise
+        self._form_sums_d, self._form_sums_g = (
+            None if np.all(np.bincount(e.param, minlength=1) <= 2) else R
+            for e, R in ((self._d, self._reduce_d), (self._g, self._reduce_g))
+        )
+        # the pair traces' gathers and sums (made on first use)
+        self._pairs: dict[tuple[str, str, bool], tuple[np.ndarray, ...]]
+        self._pairs = {}
         # per-slot values of diagonal basis matrices: (count, N)
         self._slots_d, self._slots_g = (
             np.real(e.dense()[:, np.arange(e.size), np.arange(e.size)]) for e in (self._d, self._g)
@@ -284,7 +291,7 @@ class Scalings:
         -------
         ndarray, shape (S, n_d, P, Q)
         """
-        return _forms(X, Z, self._d, self._reduce_d)
+        return _forms(X, Z, self._d, self._starts_d, self._form_sums_d)
 
     def g_forms(self, X: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """The forms X_p^H F_l Z_q of the G basis.
@@ -300,7 +307,7 @@ class Scalings:
         -------
         ndarray, shape (S, n_g, P, Q)
         """
-        return _forms(X, Z, self._g, self._reduce_g)
+        return _forms(X, Z, self._g, self._starts_g, self._form_sums_g)
 
     def g_traces(self, X: np.ndarray) -> np.ndarray:
         """The traces tr(F_l X) with the G basis.
@@ -317,6 +324,77 @@ class Scalings:
         values = X[:, self._g.b, self._g.a] * self._g.coef
         return values @ self._reduce_g.T
 
+    def d_traces(self, U: np.ndarray | None, V: np.ndarray) -> np.ndarray:
+        """The traces tr(E_k U E_l V) over pairs of D basis matrices.
+
+        Gathered from the entries of U and V (tr(E_k U E_l V) = U_bc V_da for E_k = e_a e_b^T,
+        E_l = e_c e_d^T): O(entries^2) per matrix, where the products (E_k X)^H (E_l Z) of
+        N x P matrices that they stand for cost O(n_d^2 N P).
+
+        Parameters
+        ----------
+        U : ndarray, shape (S, N, N), or None
+            Matrices (None: the identity, tr(E_k E_l V)).
+        V : ndarray, shape (S, N, N)
+            Matrices.
+
+        Returns
+        -------
+        ndarray, complex, shape (S, n_d, n_d)
+        """
+        return self._pair_traces(U, V, "d", "d")
+
+    def dg_traces(self, U: np.ndarray | None, V: np.ndarray) -> np.ndarray:
+        """The traces tr(E_k U F_l V) over a D and a G basis matrix (:meth:`d_traces`).
+
+        Parameters
+        ----------
+        U : ndarray, shape (S, N, N), or None
+            Matrices (None: the identity).
+        V : ndarray, shape (S, N, N)
+            Matrices.
+
+        Returns
+        -------
+        ndarray, complex, shape (S, n_d, n_g)
+        """
+        return self._pair_traces(U, V, "d", "g")
+
+    def _pair_traces(self, U: np.ndarray | None, V: np.ndarray, left: str, right: str):
+        S, N, _ = V.shape
+        e1, e2 = (self._d if side == "d" else self._g for side in (left, right))
+        if self.diagonal:
+            # sum_ac e_k[a] U[a, c] f_l[c] V[c, a]: two small products with the slot values
+            first = self._slots_d if left == "d" else self._slots_g
+            second = self._slots_d if right == "d" else self._slots_g
+            inner = np.swapaxes(V, 1, 2)
+            if U is not None:
+                inner = U * inner
+            else:
+                inner = inner * np.eye(N)
+            return first @ inner @ second.T
+        key = (left, right, U is None)
+        if key not in self._pairs:
+            # U[b_k, a_l] and V[b_l, a_k] over the pairs of entries (those with b_k = a_l for
+            # U = I), as indices into the flattened matrices; the entries' coefficients; and
+            # the sums of the pairs by pair of parameters, a sparse (n_1 n_2, pairs) matrix
+            at_u = (e1.b[:, None] * N + e2.a[None, :]).ravel()
+            at_v = (e2.b[None, :] * N + e1.a[:, None]).ravel()
+            coef = np.outer(e1.coef, e2.coef).ravel()
+            pair = (e1.param[:, None] * e2.count + e2.param[None, :]).ravel()
+            if U is None:
+                keep = np.flatnonzero((e1.b[:, None] == e2.a[None, :]).ravel())
+                at_u, at_v, coef, pair = at_u[keep], at_v[keep], coef[keep], pair[keep]
+            shape = (e1.count * e2.count, pair.size)
+            sums = sparse.csr_matrix((np.ones(pair.size), (pair, np.arange(pair.size))), shape)
+            self._pairs[key] = (at_u, at_v, coef, sums)
+        at_u, at_v, coef, sums = self._pairs[key]
+        terms = np.take(V.reshape(S, N * N), at_v, axis=1)
+        if U is not None:
+            terms *= np.take(U.reshape(S, N * N), at_u, axis=1)
+        terms *= coef
+        return (sums @ terms.T).T.reshape(S, e1.count, e2.count)
+
     def d_apply(self, X: np.ndarray) -> np.ndarray:
         """The products E_k X with the D basis.
 
@@ -330,8 +408,11 @@ class Scalings:
         ndarray, shape (S, n_d, N, P)
         """
         S, N, P = X.shape
-        values = X[:, self._d.b, :] * self._d.coef[None, :, None]
-        return (self._rows_d @ values).reshape(S, self.n_d, N, P)
+        # each entry is the only one of its parameter on its row a: E_k X is a scatter of the
+        # entries' rows of X (no sums)
+        out = np.zeros((S, self.n_d, N, P), np.result_type(X, complex))
+        out[:, self._d.param, self._d.a, :] = np.take(X, self._d.b, axis=1) * self._d.coef[:, None]
+        return out
 
 
 def _combine(x: np.ndarray, entries: _Entries, place: np.ndarray) -> np.ndarray:
@@ -340,11 +421,22 @@ def _combine(x: np.ndarray, entries: _Entries, place: np.ndarray) -> np.ndarray:
     return (values @ place.T).reshape(x.shape[0], N, N)
 
 
-def _forms(X: np.ndarray, Z: np.ndarray, entries: _Entries, reduce: np.ndarray) -> np.ndarray:
+def _forms(
+    X: np.ndarray, Z: np.ndarray, entries: _Entries, starts: np.ndarray, reduce: np.ndarray | None
+) -> np.ndarray:
     S, _, P = X.shape
     Q = Z.shape[2]
     if entries.count == 0:
         return np.zeros((S, 0, P, Q), complex)
-    terms = np.conj(X[:, entries.a, :, None]) * Z[:, entries.b, None, :]
+    terms = np.take(np.conj(X), entries.a, axis=1)[:, :, :, None]
+    terms = terms * np.take(Z, entries.b, axis=1)[:, :, None, :]
     terms *= entries.coef[None, :, None, None]
+    if entries.param.size == entries.count:  # one entry per parameter
+        return terms
+    if reduce is None:
+        # at most two entries per parameter, consecutive: their sums, O(entries P Q) (where the
+        # product with the (count, entries) indicator costs O(count entries P Q)), are those
+        # of that product (a + b, the zeros adding nothing)
+        return np.add.reduceat(terms, starts, axis=1)
+    # more (a full block's D = d I): the product, whose order of summation is BLAS's
     return (reduce @ terms.reshape(S, -1, P * Q)).reshape(S, entries.count, P, Q)

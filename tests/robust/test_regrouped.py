@@ -1,0 +1,198 @@
+"""The regrouped derivatives of the D-G bound against their dense formulas.
+
+Newton's smoothing and the kink stage form the Hessians' terms that sum over every eigenvector
+as traces tr(E_k U E_l V) gathered from the entries of N x N matrices, and the forms
+X^H E_k Z summed by parameter from their entries (:mod:`flexsat.robust.scalings`). Each is
+checked here against the formula it replaces, written densely with the basis matrices
+(the products (E_k X)^H (E_l Z) and V^H E_k V over every basis matrix), on random cases of
+every block class, to ~1e-10 relative.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexsat.robust import block_structure
+from flexsat.robust import newton as nt
+from flexsat.robust.scalings import Scalings
+
+# every block class: real / complex scalars, repeated real and complex (full Hermitian and
+# diagonal scalings), full blocks, mixed; and the drive-angle study's shape (8 + 2 real)
+CASES = [
+    ([[-1, 0], [-1, 0], [-1, 0]], True),
+    ([[1, 0], [1, 0]], True),
+    ([[-3, 0], [1, 0]], True),
+    ([[-3, 0], [1, 0]], False),
+    ([[3, 0], [-1, 0]], True),
+    ([[3, 0], [-1, 0]], False),
+    ([[2, 2], [1, 1], [3, 3]], True),
+    ([[-2, 0], [2, 0], [2, 2], [-1, 0]], True),
+    ([[-2, 0], [2, 0], [2, 2], [-1, 0]], False),
+    ([[-8, 0], [-2, 0]], True),
+]
+
+
+def _random(rng: np.random.Generator, count: int, n: int) -> np.ndarray:
+    M = rng.normal(size=(count, n, n)) + 1j * rng.normal(size=(count, n, n))
+    return M / np.linalg.norm(M, axis=(1, 2))[:, None, None]
+
+
+def _point(rng: np.random.Generator, scalings: Scalings, count: int) -> nt.Frame:
+    """A random frame: D = exp(X), G = Y from identity."""
+    N = scalings.size
+    eye = np.broadcast_to(np.eye(N, dtype=complex), (count, N, N)).copy()
+    start = nt.frame_from(eye, np.zeros_like(eye), scalings)
+    x = 0.3 * rng.normal(size=(count, scalings.n_d))
+    y = 0.3 * rng.normal(size=(count, scalings.n_g))
+    return nt.moved(start, scalings, x, y)[0]
+
+
+def _close(a: np.ndarray, b: np.ndarray, rtol: float = 1e-10) -> bool:
+    scale = max(np.max(np.abs(b), initial=0.0), 1e-300)
+    return bool(np.max(np.abs(a - b), initial=0.0) <= rtol * scale)
+
+
+# -- the dense formulas -------------------------------------------------------------------------
+
+
+def _dense_forms(X: np.ndarray, E: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    return np.einsum("sap,kab,sbq->skpq", np.conj(X), E, Z)
+
+
+def _dense_derivative_forms(eig: nt.Eigen, sc: Scalings, cols: np.ndarray):
+    E, F = sc.dense_d(), sc.dense_g()
+    V, W = eig.V, eig.W
+    alpha_d = _dense_forms(W, E, W[:, :, cols])
+    beta_d = _dense_forms(V, E, V[:, :, cols])
+    alpha_g = 1j * (_dense_forms(V, F, W[:, :, cols]) - _dense_forms(W, F, V[:, :, cols]))
+    alpha = np.concatenate([alpha_d, alpha_g], axis=1)
+    beta = np.concatenate([beta_d, np.zeros_like(alpha_g)], axis=1)
+    return alpha, beta
+
+
+def _dense_gram(X: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    S, K = X.shape[:2]
+    return np.einsum("skx,slx->skl", np.conj(X.reshape(S, K, -1)), Z.reshape(S, Z.shape[1], -1))
+
+
+def _dense_second_order(eig: nt.Eigen, sc: Scalings, cols: np.ndarray, Y: np.ndarray):
+    """Re sum_pq Y_qp ((E_k w_p)^H (E_l w_q) - l (E_k v_p)^H (E_l v_q)), symmetrised."""
+    E = sc.dense_d()
+    level = np.mean(eig.lam[:, cols], axis=1)
+    Xw = np.einsum("kab,sbp->skap", E, eig.W[:, :, cols])
+    Xv = np.einsum("kab,sbp->skap", E, eig.V[:, :, cols])
+    H = np.einsum("skap,sqp,slaq->skl", np.conj(Xw), Y, Xw)
+    H -= level[:, None, None] * np.einsum("skap,sqp,slaq->skl", np.conj(Xv), Y, Xv)
+    H = np.real(H)
+    return 0.5 * (H + np.swapaxes(H, 1, 2))
+
+
+def _dense_smoothed(eig: nt.Eigen, sc: Scalings, smoothing: np.ndarray, weights, count: int):
+    """The smoothed bound's gradient and Hessian, every term a product of the dense forms."""
+    lam = eig.lam
+    N = lam.shape[1]
+    cols = np.arange(N - count, N)
+    w = weights[:, cols]
+    lc = lam[:, cols]
+    alpha, beta = _dense_derivative_forms(eig, sc, cols)
+    Ct = alpha - 0.5 * beta * (lam[:, None, :, None] + lc[:, None, None, :])
+    diag = np.real(Ct[:, :, cols, np.arange(count)])
+    grad = np.einsum("skp,sp->sk", diag, w)
+    wj, wi = weights[:, :, None], w[:, None, :]
+    x = np.abs(lam[:, :, None] - lc[:, None, :]) / smoothing[:, None, None]
+    ratio = np.where(x > 1e-12, -np.expm1(-x) / np.where(x > 1e-12, x, 1.0), 1.0)
+    Gamma = np.maximum(wj, wi) * ratio / smoothing[:, None, None]
+    twice = np.ones((N, count))
+    twice[: N - count] = 2.0
+    Gamma = Gamma * twice
+    H = np.real(_dense_gram(Ct * Gamma[:, None], Ct))
+    H -= grad[:, :, None] * grad[:, None, :] / smoothing[:, None, None]
+    X = _dense_gram(beta * w[:, None, None, :], alpha)
+    H -= np.real(X + np.swapaxes(X, 1, 2))
+    factor = w[:, None, :] * (1.5 * lc[:, None, :] + 0.5 * lam[:, :, None])
+    H += np.real(_dense_gram(beta * factor[:, None], beta))
+    E = sc.dense_d()
+    Xw = np.einsum("kab,sbp->skap", E, eig.W[:, :, cols])
+    Xv = np.einsum("kab,sbp->skap", E, eig.V[:, :, cols])
+    extra = _dense_gram(Xw * w[:, None, None, :], Xw)
+    extra -= _dense_gram(Xv * (w * lc)[:, None, None, :], Xv)
+    H[:, : sc.n_d, : sc.n_d] += np.real(extra)
+    return grad, 0.5 * (H + np.swapaxes(H, 1, 2))
+
+
+def _dense_smooth(eig: nt.Eigen, sc: Scalings):
+    """Gradient and Hessian of lambda_max (simple top), dense forms."""
+    N = eig.lam.shape[1]
+    top = eig.top
+    alpha, beta = _dense_derivative_forms(eig, sc, np.array([N - 1]))
+    p = alpha[:, :, :, 0] - top[:, None, None] * beta[:, :, :, 0]
+    grad = np.real(p[:, :, -1])
+    b = np.real(beta[:, :, -1, 0])
+    q = p[:, :, :-1] / np.sqrt(top[:, None] - eig.lam[:, :-1])[:, None, :]
+    hess = 2 * np.real(np.einsum("skj,slj->skl", np.conj(q), q))
+    hess -= grad[:, :, None] * b[:, None, :] + b[:, :, None] * grad[:, None, :]
+    Y = np.ones((len(top), 1, 1), complex)
+    hess[:, : sc.n_d, : sc.n_d] += _dense_second_order(eig, sc, np.array([N - 1]), Y)
+    return grad, hess
+
+
+# -- the checks ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("blocks", "hermitian"), CASES)
+def test_forms_and_pair_traces_equal_the_dense_formulas(blocks, hermitian):
+    rng = np.random.default_rng(11)
+    sc = Scalings(block_structure(blocks), hermitian)
+    N = sc.size
+    E, F = sc.dense_d(), sc.dense_g()
+    X = rng.normal(size=(3, N, N)) + 1j * rng.normal(size=(3, N, N))
+    Z = rng.normal(size=(3, N, 2)) + 1j * rng.normal(size=(3, N, 2))
+    assert _close(sc.d_forms(X, Z), _dense_forms(X, E, Z))
+    assert _close(sc.g_forms(X, Z), _dense_forms(X, F, Z))
+    U = rng.normal(size=(3, N, N)) + 1j * rng.normal(size=(3, N, N))
+    V = rng.normal(size=(3, N, N)) + 1j * rng.normal(size=(3, N, N))
+    assert _close(sc.d_traces(U, V), np.einsum("kab,sbc,lcd,sda->skl", E, U, E, V))
+    assert _close(sc.d_traces(None, V), np.einsum("kab,lbd,sda->skl", E, E, V))
+    assert sc.dg_traces(U, V).shape == (3, sc.n_d, sc.n_g)
+    if sc.n_g:
+        assert _close(sc.dg_traces(U, V), np.einsum("kab,sbc,lcd,sda->skl", E, U, F, V))
+        assert _close(sc.dg_traces(None, V), np.einsum("kab,lbd,sda->skl", E, F, V))
+    # a transposed (non-contiguous) argument gives the same
+    Ut = np.swapaxes(np.ascontiguousarray(np.swapaxes(U, 1, 2)), 1, 2)
+    assert _close(sc.d_traces(Ut, V), sc.d_traces(U, V), 1e-14)
+
+
+@pytest.mark.parametrize("traces", [0, 10**9], ids=["traces", "products"])
+@pytest.mark.parametrize(("blocks", "hermitian"), CASES)
+def test_smoothed_and_smooth_derivatives_equal_the_dense_formulas(
+    blocks, hermitian, traces, monkeypatch
+):
+    # both ways of forming the terms summed over every eigenvector, whatever the size
+    monkeypatch.setattr(nt, "_TRACES_FROM", traces)
+    rng = np.random.default_rng(12)
+    sc = Scalings(block_structure(blocks), hermitian)
+    M = _random(rng, 4, sc.size)
+    eig = nt.evaluate(M, _point(rng, sc, 4))
+    N = sc.size
+    for cols in (np.array([N - 1]), np.arange(max(N - 3, 0), N)):
+        alpha, beta = nt.derivative_forms(eig, sc, cols)
+        dense_alpha, dense_beta = _dense_derivative_forms(eig, sc, cols)
+        assert _close(alpha, dense_alpha) and _close(beta, dense_beta)
+        shape = (4, cols.size, cols.size)
+        Y = rng.normal(size=shape) + 1j * rng.normal(size=shape)
+        Y = Y @ np.conj(np.swapaxes(Y, 1, 2))
+        assert _close(nt.second_order(eig, sc, cols, Y), _dense_second_order(eig, sc, cols, Y))
+    grad, hess = nt._smooth_terms(eig, sc)
+    dense_grad, dense_hess = _dense_smooth(eig, sc)
+    assert _close(grad, dense_grad) and _close(hess, dense_hess)
+    # smoothings from one where every eigenvalue counts to one where only the top few do
+    for factor in (1.0, 0.05, 1e-3):
+        s = factor * np.abs(eig.top)
+        lam = eig.lam
+        weights = np.exp((lam - lam[:, -1:]) / s[:, None])
+        weights /= np.sum(weights, axis=1, keepdims=True)
+        for count in sorted({1, min(3, N), N}):
+            grad, hess = nt._smoothed_derivatives(eig, sc, s, weights, count)
+            dense_grad, dense_hess = _dense_smoothed(eig, sc, s, weights, count)
+            assert _close(grad, dense_grad) and _close(hess, dense_hess)
