@@ -646,8 +646,8 @@ def _smoothed_derivatives(
     # tr(grad F d2C~): the terms of B^-1/2 A B^-1/2 quadratic in the step (products over the
     # whole of beta, zero on the G parameters as it is: the same rounding as products over its
     # D rows would not have, BLAS's order of summation depending on the shapes)
-    X = gram(beta * w[:, None, None, :], alpha)
-    H -= np.real(X + np.swapaxes(X, 1, 2))
+    X = np.real(gram(beta * w[:, None, None, :], alpha))
+    H -= X + np.swapaxes(X, 1, 2)  # Re(X + X^T), with half the additions
     factor = w[:, None, :] * (1.5 * lc[:, None, :] + 0.5 * lam[:, :, None])
     H += np.real(gram(beta * factor[:, None], beta))
     # and the curvature of exp(X) in the D parameters
