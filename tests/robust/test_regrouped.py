@@ -196,3 +196,30 @@ def test_smoothed_and_smooth_derivatives_equal_the_dense_formulas(
             grad, hess = nt._smoothed_derivatives(eig, sc, s, weights, count)
             dense_grad, dense_hess = _dense_smoothed(eig, sc, s, weights, count)
             assert _close(grad, dense_grad) and _close(hess, dense_hess)
+
+
+@pytest.mark.parametrize(("blocks", "hermitian"), [CASES[3], CASES[-1]])
+def test_a_retry_from_the_handed_on_terms_is_the_retry_that_forms_them(blocks, hermitian):
+    # the smoothing continuation hands a call's final decomposition and derivatives to its
+    # retry at the same smoothing: the same iteration as forming them again, to the last bit
+    rng = np.random.default_rng(13)
+    sc = Scalings(block_structure(blocks), hermitian)
+    M = _random(rng, 4, sc.size)
+    frame = _point(rng, sc, 4)
+    s = 1e-3 * np.abs(nt.evaluate(M, frame).top)
+    first = nt.minimise_bound(M, sc, frame, 1e-12, 2, smoothing=s)
+    known = np.array([True, False, True, True])
+    handed = nt.minimise_bound(
+        M,
+        sc,
+        first.frame,
+        1e-12,
+        3,
+        smoothing=s,
+        eig=first.eig,
+        terms=first.terms.take(np.arange(4), known=known),
+    )
+    again = nt.minimise_bound(M, sc, first.frame, 1e-12, 3, smoothing=s)
+    assert np.array_equal(handed.bound, again.bound)
+    assert np.array_equal(handed.frame.L, again.frame.L)
+    assert np.array_equal(handed.terms.U, again.terms.U)

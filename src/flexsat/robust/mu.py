@@ -1016,6 +1016,9 @@ def _kink_stage(
     smoothing = (_SMOOTHING if first is None else first) * scale
     final = 0.2 * tol * scale / np.log(max(N, 2))
     retries = np.zeros(S, dtype=int)
+    # the decomposition where each row stopped, and its derivatives where a retry at the same
+    # smoothing starts from there (what the next call would form again)
+    eig, terms = None, None
     while rows.size:
         s = smoothing[rows]
         r = minimise_bound(
@@ -1025,6 +1028,8 @@ def _kink_stage(
             0.1 * s / scale[rows],
             min(steps, _SMOOTHING_STEPS),
             smoothing=s,
+            eig=eig,
+            terms=terms,
         )
         current.put(rows, r.frame)
         gain = r.bound < best_bound[rows]
@@ -1037,6 +1042,9 @@ def _kink_stage(
         last = done & (s <= final[rows])
         settled[rows[last & r.converged]] = True
         smoothing[rows[done & ~last]] *= _SMOOTHING_STAGE
+        going = np.flatnonzero(~last)
+        eig = r.eig.take(going)
+        terms = None if r.terms is None else r.terms.take(going, known=~done[going])
         rows = rows[~last]
     return best, best_bound, settled, current, smoothing
 

@@ -718,6 +718,55 @@ def _separation(lam: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class Terms:
+    """:func:`minimise_bound`'s reduced derivatives of its objective at a point, for some rows:
+    a pure function of the point, its decomposition and the smoothing, handed from one call to
+    the next where those do not change (a continuation's retry at the same smoothing).
+
+    Attributes
+    ----------
+    grad : ndarray, shape (S, K - 1)
+        Gradient in Jacobi-scaled coordinates (the first D parameter held).
+    curv : ndarray, shape (S, K - 1)
+        Curvatures: the absolute eigenvalues of the scaled Hessian, kept off zero.
+    U : ndarray, shape (S, K - 1, K - 1)
+        Its eigenvectors.
+    ok : ndarray of bool, shape (S,)
+        The derivatives are finite.
+    units : ndarray, shape (S, K - 1)
+        The Jacobi scaling of the coordinates.
+    known : ndarray of bool, shape (S,)
+        The rows whose terms hold (the others are formed again).
+    """
+
+    grad: np.ndarray
+    curv: np.ndarray
+    U: np.ndarray
+    ok: np.ndarray
+    units: np.ndarray
+    known: np.ndarray
+
+    def take(self, rows: np.ndarray, known: np.ndarray | None = None) -> Terms:
+        """The terms of some rows (copies), with a new ``known`` mask if given.
+
+        Parameters
+        ----------
+        rows : ndarray of int or bool
+            The rows to keep.
+        known : ndarray of bool, optional
+            Which of the kept rows' terms hold (default: as they were).
+
+        Returns
+        -------
+        Terms
+        """
+        k = self.known[rows] if known is None else np.asarray(known, dtype=bool)
+        return Terms(
+            self.grad[rows], self.curv[rows], self.U[rows], self.ok[rows], self.units[rows], k
+        )
+
+
+@dataclass(frozen=True)
 class NewtonResult:
     """Where a solver stopped, for every matrix of the stack.
 
@@ -735,6 +784,8 @@ class NewtonResult:
         Stopped because the top two eigenvalues met (relative separation below ``separation``).
     eig : Eigen
         The eigen-decomposition at the final point (:func:`evaluate`).
+    terms : Terms or None
+        The objective's reduced derivatives there (None for a single full block).
     """
 
     bound: np.ndarray
@@ -742,6 +793,7 @@ class NewtonResult:
     converged: np.ndarray
     kink: np.ndarray
     eig: Eigen
+    terms: Terms | None = None
 
 
 def _trust_region_shift(curv: np.ndarray, Ug: np.ndarray, radius: np.ndarray) -> np.ndarray:
@@ -779,6 +831,8 @@ def minimise_bound(
     max_steps: int,
     separation: float | None = None,
     smoothing: np.ndarray | None = None,
+    eig: Eigen | None = None,
+    terms: Terms | None = None,
 ) -> NewtonResult:
     """Minimise lambda_max (or its smoothed version) over the scalings by damped Newton steps.
 
@@ -801,6 +855,12 @@ def minimise_bound(
     smoothing : ndarray, shape (S,), optional
         Minimise s log sum exp(lambda_i / s) instead, s = ``smoothing`` (:func:`_smoothed_terms`):
         smooth at kinks of any multiplicity, within s log N of lambda_max.
+    eig : Eigen, optional
+        :func:`evaluate` of ``M`` at ``frame`` when known (a previous result's ``eig``).
+    terms : Terms, optional
+        The objective's reduced derivatives at ``frame`` where known (``terms.known``): a
+        previous result's ``terms`` for the same matrices, point and smoothing. The other rows'
+        are formed here; the iteration is the same either way.
 
     Returns
     -------
@@ -810,7 +870,7 @@ def minimise_bound(
     S = M.shape[0]
     n_d = scalings.n_d
     K = n_d + scalings.n_g
-    eig = evaluate(M, frame)
+    eig = evaluate(M, frame) if eig is None else eig
     out = frame.copy()
     out_bound = eig.certified.copy()
     out_eig = Eigen(eig.lam.copy(), eig.V.copy(), eig.W.copy(), eig.err.copy())
@@ -868,7 +928,17 @@ def minimise_bound(
         return moved_frame, e, objective(e, s[rows])
 
     value = objective(eig, level)
-    grad, curv, U, ok, units = reduced(eig, level, frame)
+    if terms is None or not np.any(terms.known):
+        grad, curv, U, ok, units = reduced(eig, level, frame)
+    else:
+        grad, curv, U = terms.grad.copy(), terms.curv.copy(), terms.U.copy()
+        ok, units = terms.ok.copy(), terms.units.copy()
+        fresh = np.flatnonzero(~terms.known)
+        if fresh.size:
+            formed = reduced(eig.take(fresh), level[fresh], frame.take(fresh))
+            grad[fresh], curv[fresh], U[fresh], ok[fresh], units[fresh] = formed
+    # every row's are written where it finishes
+    out_terms = Terms(*(np.empty_like(X) for X in (grad, curv, U, ok, units)), np.ones(S, bool))
     Ug = np.einsum("sji,sj->si", U, grad)
     sep = _separation(eig.lam) if smoothing is None else np.full(S, np.inf)
     cert = eig.certified.copy()
@@ -906,6 +976,12 @@ def minimise_bound(
             out.put(at, current.take(np.flatnonzero(finished)))
             out_bound[at] = cert[finished]
             out_eig.put(at, now.take(np.flatnonzero(finished)))
+            out_terms.grad[at], out_terms.curv[at], out_terms.U[at] = (
+                grad[finished],
+                curv[finished],
+                U[finished],
+            )
+            out_terms.ok[at], out_terms.units[at] = ok[finished], units[finished]
             moving = ~finished
             if not np.any(moving):
                 break
@@ -985,7 +1061,7 @@ def minimise_bound(
             noise[keep] = kept.err
             if smoothing is None:
                 sep[keep] = _separation(kept.lam)
-    return NewtonResult(out_bound, out, converged, kink, out_eig)
+    return NewtonResult(out_bound, out, converged, kink, out_eig, out_terms)
 
 
 def top_pair(M: np.ndarray, frame: Frame, eig: Eigen | None = None) -> tuple[np.ndarray, Eigen]:
