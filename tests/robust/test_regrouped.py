@@ -163,7 +163,7 @@ def test_forms_and_pair_traces_equal_the_dense_formulas(blocks, hermitian):
     assert _close(sc.d_traces(Ut, V), sc.d_traces(U, V), 1e-14)
 
 
-@pytest.mark.parametrize("traces", [0, 10**9], ids=["traces", "products"])
+@pytest.mark.parametrize("traces", [0, None], ids=["traces", "products"])
 @pytest.mark.parametrize(("blocks", "hermitian"), CASES)
 def test_smoothed_and_smooth_derivatives_equal_the_dense_formulas(
     blocks, hermitian, traces, monkeypatch

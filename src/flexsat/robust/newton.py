@@ -87,10 +87,14 @@ _GROW = 0.75
 # approached only in the limit, or at the end of a curved valley), at most this many times
 _EXTEND = 1.1
 _EXTENSIONS = 6
-# the smoothed bound's Hessian takes its terms summed over every eigenvector as traces
-# gathered from N x N matrices (O(K^2)) where N times the eigenvectors that carry weight is at
-# least this, and as products of the derivative forms (O(K^2 N P), BLAS) below
-_TRACES_FROM = 96
+# the smoothed bound's Hessian can take its terms summed over every eigenvector as traces
+# gathered from N x N matrices (O(K^2), _add_traced_terms) where N times the eigenvectors that
+# carry weight is at least this, instead of products of the derivative forms (O(K^2 N P),
+# BLAS). Off (None): at the drive-angle study's sizes (K = 137, N = 10 or 23, P <= 5) the
+# products are as fast up to N P ~ 60 and the traces 1.2-1.5x faster beyond, but their other
+# rounding moves the full Hermitian bounds, which stop short of the infimum at points that
+# depend on it, by up to 3 % (BENCHMARKS.md, "Newton's smoothing at K = 137")
+_TRACES_FROM: int | None = None
 
 
 @dataclass(frozen=True)
@@ -503,7 +507,7 @@ def second_order(eig: Eigen, scalings: Scalings, cols: np.ndarray, Y: np.ndarray
         Real symmetric.
     """
     level = np.mean(eig.lam[:, cols], axis=1)
-    if eig.V.shape[1] * len(cols) >= _TRACES_FROM:
+    if _TRACES_FROM is not None and eig.V.shape[1] * len(cols) >= _TRACES_FROM:
         # sum_pq Y_qp w_p^H E_k E_l w_q = tr(E_k E_l W_c Y W_c^H): gathered from one N x N matrix
         Wc, Vc = eig.W[:, :, cols], eig.V[:, :, cols]
         inner = Wc @ Y @ _adjoint(Wc) - level[:, None, None] * (Vc @ Y @ _adjoint(Vc))
@@ -640,7 +644,7 @@ def _smoothed_derivatives(
     H = np.real(gram(Ct * Gamma[:, None], Ct))
     H -= grad[:, :, None] * grad[:, None, :] / smoothing[:, None, None]
     n_d = scalings.n_d
-    if N * count >= _TRACES_FROM:
+    if _TRACES_FROM is not None and N * count >= _TRACES_FROM:
         _add_traced_terms(H, eig, scalings, cols, w, lc)
         return grad, 0.5 * (H + np.swapaxes(H, 1, 2))
     # tr(grad F d2C~): the terms of B^-1/2 A B^-1/2 quadratic in the step (products over the
