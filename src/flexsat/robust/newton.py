@@ -87,6 +87,14 @@ _GROW = 0.75
 # approached only in the limit, or at the end of a curved valley), at most this many times
 _EXTEND = 1.1
 _EXTENSIONS = 6
+# the smoothed bound's Hessian can take its terms summed over every eigenvector as traces
+# gathered from N x N matrices (O(K^2), _add_traced_terms) where N times the eigenvectors that
+# carry weight is at least this, instead of products of the derivative forms (O(K^2 N P),
+# BLAS). Off (None): at the drive-angle study's sizes (K = 137, N = 10 or 23, P <= 5) the
+# products are as fast up to N P ~ 60 and the traces 1.2-1.5x faster beyond, but their other
+# rounding moves the full Hermitian bounds, which stop short of the infimum at points that
+# depend on it, by up to 3 % (BENCHMARKS.md, "Newton's smoothing at K = 137")
+_TRACES_FROM: int | None = None
 
 
 @dataclass(frozen=True)
@@ -499,6 +507,12 @@ def second_order(eig: Eigen, scalings: Scalings, cols: np.ndarray, Y: np.ndarray
         Real symmetric.
     """
     level = np.mean(eig.lam[:, cols], axis=1)
+    if _TRACES_FROM is not None and eig.V.shape[1] * len(cols) >= _TRACES_FROM:
+        # sum_pq Y_qp w_p^H E_k E_l w_q = tr(E_k E_l W_c Y W_c^H): gathered from one N x N matrix
+        Wc, Vc = eig.W[:, :, cols], eig.V[:, :, cols]
+        inner = Wc @ Y @ _adjoint(Wc) - level[:, None, None] * (Vc @ Y @ _adjoint(Vc))
+        H = np.real(scalings.d_traces(None, inner))
+        return 0.5 * (H + np.swapaxes(H, 1, 2))
     Xw = scalings.d_apply(eig.W[:, :, cols])  # (S, n_d, N, Q)
     Xv = scalings.d_apply(eig.V[:, :, cols])
     # sum_apq conj(X_kap) X_laq Y_qp as one batched product: (X Y^H) against X
@@ -507,6 +521,10 @@ def second_order(eig: Eigen, scalings: Scalings, cols: np.ndarray, Y: np.ndarray
     H -= level[:, None, None] * gram(Xv @ YH, Xv)
     H = np.real(H)
     return 0.5 * (H + np.swapaxes(H, 1, 2))
+
+
+def _adjoint(X: np.ndarray) -> np.ndarray:
+    return np.conj(np.swapaxes(X, -1, -2))
 
 
 def gram(X: np.ndarray, Z: np.ndarray) -> np.ndarray:
@@ -625,19 +643,62 @@ def _smoothed_derivatives(
     Gamma = Gamma * twice
     H = np.real(gram(Ct * Gamma[:, None], Ct))
     H -= grad[:, :, None] * grad[:, None, :] / smoothing[:, None, None]
-    # tr(grad F d2C~): the terms of B^-1/2 A B^-1/2 quadratic in the step
-    X = gram(beta * w[:, None, None, :], alpha)
-    H -= np.real(X + np.swapaxes(X, 1, 2))
+    n_d = scalings.n_d
+    if _TRACES_FROM is not None and N * count >= _TRACES_FROM:
+        _add_traced_terms(H, eig, scalings, cols, w, lc)
+        return grad, 0.5 * (H + np.swapaxes(H, 1, 2))
+    # tr(grad F d2C~): the terms of B^-1/2 A B^-1/2 quadratic in the step (products over the
+    # whole of beta, zero on the G parameters as it is: the same rounding as products over its
+    # D rows would not have, BLAS's order of summation depending on the shapes)
+    X = np.real(gram(beta * w[:, None, None, :], alpha))
+    H -= X + np.swapaxes(X, 1, 2)  # Re(X + X^T), with half the additions
     factor = w[:, None, :] * (1.5 * lc[:, None, :] + 0.5 * lam[:, :, None])
     H += np.real(gram(beta * factor[:, None], beta))
     # and the curvature of exp(X) in the D parameters
-    n_d = scalings.n_d
     Xw = scalings.d_apply(eig.W[:, :, cols])
     Xv = scalings.d_apply(eig.V[:, :, cols])
     extra = gram(Xw * w[:, None, None, :], Xw)
     extra -= gram(Xv * (w * lc)[:, None, None, :], Xv)
     H[:, :n_d, :n_d] += np.real(extra)
     return grad, 0.5 * (H + np.swapaxes(H, 1, 2))
+
+
+def _add_traced_terms(
+    H: np.ndarray,
+    eig: Eigen,
+    scalings: Scalings,
+    cols: np.ndarray,
+    w: np.ndarray,
+    lc: np.ndarray,
+) -> None:
+    """Add to H (S, K, K) the terms of the smoothed bound's Hessian that sum over every
+    eigenvector j (:func:`_smoothed_derivatives`), as traces of the basis matrices with N x N
+    matrices gathered from their entries (:meth:`Scalings.d_traces`): O(K^2) per matrix where
+    the products of the forms cost O(K^2 N P), P the eigenvectors that carry weight.
+
+    With V V^H = I: sum_ji w_i conj(beta_k[j, i]) alpha_l[j, i] = tr(E_k A_l R), R = V_c diag(w)
+    V_c^H, A_l = Mh^H E_l Mh or j (F_l Mh - Mh^H F_l); sum_ji w_i (1.5 lc_i + 0.5 lambda_j)
+    conj(beta_k) beta_l = 1.5 tr(E_k E_l R') + 0.5 tr(E_k C E_l R), R' = V_c diag(w lc) V_c^H;
+    and the curvature of exp(X), tr(E_k E_l (Q - R')), Q = W_c diag(w) W_c^H.
+    """
+    lam, V, W = eig.lam, eig.V, eig.W
+    n_d = scalings.n_d
+    Vc, Wc = V[:, :, cols], W[:, :, cols]
+    VcH = _adjoint(Vc)
+    with np.errstate(all="ignore"):
+        R = (Vc * w[:, None, :]) @ VcH
+        Rl = (Vc * (w * lc)[:, None, :]) @ VcH
+        Q = (Wc * w[:, None, :]) @ _adjoint(Wc)
+        MR = (Wc * w[:, None, :]) @ VcH  # Mh R
+        MhH = V @ _adjoint(W)
+        C = (V * lam[:, None, :]) @ _adjoint(V)
+        X = scalings.d_traces(MhH, MR)
+        dd = scalings.d_traces(None, 0.5 * Rl + Q) + 0.5 * scalings.d_traces(C, R)
+        H[:, :n_d, :n_d] += np.real(dd - X - np.swapaxes(X, 1, 2))
+        if scalings.n_g:
+            XG = np.real(1j * (scalings.dg_traces(None, MR) - scalings.dg_traces(MhH, R)))
+            H[:, :n_d, n_d:] -= XG
+            H[:, n_d:, :n_d] -= np.swapaxes(XG, 1, 2)
 
 
 def _curvatures(eigenvalues: np.ndarray) -> np.ndarray:
@@ -661,6 +722,55 @@ def _separation(lam: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class Terms:
+    """:func:`minimise_bound`'s reduced derivatives of its objective at a point, for some rows:
+    a pure function of the point, its decomposition and the smoothing, handed from one call to
+    the next where those do not change (a continuation's retry at the same smoothing).
+
+    Attributes
+    ----------
+    grad : ndarray, shape (S, K - 1)
+        Gradient in Jacobi-scaled coordinates (the first D parameter held).
+    curv : ndarray, shape (S, K - 1)
+        Curvatures: the absolute eigenvalues of the scaled Hessian, kept off zero.
+    U : ndarray, shape (S, K - 1, K - 1)
+        Its eigenvectors.
+    ok : ndarray of bool, shape (S,)
+        The derivatives are finite.
+    units : ndarray, shape (S, K - 1)
+        The Jacobi scaling of the coordinates.
+    known : ndarray of bool, shape (S,)
+        The rows whose terms hold (the others are formed again).
+    """
+
+    grad: np.ndarray
+    curv: np.ndarray
+    U: np.ndarray
+    ok: np.ndarray
+    units: np.ndarray
+    known: np.ndarray
+
+    def take(self, rows: np.ndarray, known: np.ndarray | None = None) -> Terms:
+        """The terms of some rows (copies), with a new ``known`` mask if given.
+
+        Parameters
+        ----------
+        rows : ndarray of int or bool
+            The rows to keep.
+        known : ndarray of bool, optional
+            Which of the kept rows' terms hold (default: as they were).
+
+        Returns
+        -------
+        Terms
+        """
+        k = self.known[rows] if known is None else np.asarray(known, dtype=bool)
+        return Terms(
+            self.grad[rows], self.curv[rows], self.U[rows], self.ok[rows], self.units[rows], k
+        )
+
+
+@dataclass(frozen=True)
 class NewtonResult:
     """Where a solver stopped, for every matrix of the stack.
 
@@ -678,6 +788,8 @@ class NewtonResult:
         Stopped because the top two eigenvalues met (relative separation below ``separation``).
     eig : Eigen
         The eigen-decomposition at the final point (:func:`evaluate`).
+    terms : Terms or None
+        The objective's reduced derivatives there (None for a single full block).
     """
 
     bound: np.ndarray
@@ -685,6 +797,7 @@ class NewtonResult:
     converged: np.ndarray
     kink: np.ndarray
     eig: Eigen
+    terms: Terms | None = None
 
 
 def _trust_region_shift(curv: np.ndarray, Ug: np.ndarray, radius: np.ndarray) -> np.ndarray:
@@ -722,6 +835,8 @@ def minimise_bound(
     max_steps: int,
     separation: float | None = None,
     smoothing: np.ndarray | None = None,
+    eig: Eigen | None = None,
+    terms: Terms | None = None,
 ) -> NewtonResult:
     """Minimise lambda_max (or its smoothed version) over the scalings by damped Newton steps.
 
@@ -744,6 +859,12 @@ def minimise_bound(
     smoothing : ndarray, shape (S,), optional
         Minimise s log sum exp(lambda_i / s) instead, s = ``smoothing`` (:func:`_smoothed_terms`):
         smooth at kinks of any multiplicity, within s log N of lambda_max.
+    eig : Eigen, optional
+        :func:`evaluate` of ``M`` at ``frame`` when known (a previous result's ``eig``).
+    terms : Terms, optional
+        The objective's reduced derivatives at ``frame`` where known (``terms.known``): a
+        previous result's ``terms`` for the same matrices, point and smoothing. The other rows'
+        are formed here; the iteration is the same either way.
 
     Returns
     -------
@@ -753,7 +874,7 @@ def minimise_bound(
     S = M.shape[0]
     n_d = scalings.n_d
     K = n_d + scalings.n_g
-    eig = evaluate(M, frame)
+    eig = evaluate(M, frame) if eig is None else eig
     out = frame.copy()
     out_bound = eig.certified.copy()
     out_eig = Eigen(eig.lam.copy(), eig.V.copy(), eig.W.copy(), eig.err.copy())
@@ -811,7 +932,17 @@ def minimise_bound(
         return moved_frame, e, objective(e, s[rows])
 
     value = objective(eig, level)
-    grad, curv, U, ok, units = reduced(eig, level, frame)
+    if terms is None or not np.any(terms.known):
+        grad, curv, U, ok, units = reduced(eig, level, frame)
+    else:
+        grad, curv, U = terms.grad.copy(), terms.curv.copy(), terms.U.copy()
+        ok, units = terms.ok.copy(), terms.units.copy()
+        fresh = np.flatnonzero(~terms.known)
+        if fresh.size:
+            formed = reduced(eig.take(fresh), level[fresh], frame.take(fresh))
+            grad[fresh], curv[fresh], U[fresh], ok[fresh], units[fresh] = formed
+    # every row's are written where it finishes
+    out_terms = Terms(*(np.empty_like(X) for X in (grad, curv, U, ok, units)), np.ones(S, bool))
     Ug = np.einsum("sji,sj->si", U, grad)
     sep = _separation(eig.lam) if smoothing is None else np.full(S, np.inf)
     cert = eig.certified.copy()
@@ -849,6 +980,12 @@ def minimise_bound(
             out.put(at, current.take(np.flatnonzero(finished)))
             out_bound[at] = cert[finished]
             out_eig.put(at, now.take(np.flatnonzero(finished)))
+            out_terms.grad[at], out_terms.curv[at], out_terms.U[at] = (
+                grad[finished],
+                curv[finished],
+                U[finished],
+            )
+            out_terms.ok[at], out_terms.units[at] = ok[finished], units[finished]
             moving = ~finished
             if not np.any(moving):
                 break
@@ -928,7 +1065,7 @@ def minimise_bound(
             noise[keep] = kept.err
             if smoothing is None:
                 sep[keep] = _separation(kept.lam)
-    return NewtonResult(out_bound, out, converged, kink, out_eig)
+    return NewtonResult(out_bound, out, converged, kink, out_eig, out_terms)
 
 
 def top_pair(M: np.ndarray, frame: Frame, eig: Eigen | None = None) -> tuple[np.ndarray, Eigen]:
