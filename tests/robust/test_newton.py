@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from frames import random_frame
 
 from flexsat.robust import block_structure
 from flexsat.robust import newton as nt
@@ -22,16 +23,6 @@ STRUCTURES = [
 def _random(rng, count, n):
     M = rng.normal(size=(count, n, n)) + 1j * rng.normal(size=(count, n, n))
     return M / np.linalg.norm(M, axis=(1, 2))[:, None, None]
-
-
-def _point(rng, scalings, count):
-    """A random frame: D = exp(X), G = Y from identity."""
-    N = scalings.size
-    eye = np.broadcast_to(np.eye(N, dtype=complex), (count, N, N)).copy()
-    start = nt.frame_from(eye, np.zeros_like(eye), scalings)
-    x = 0.3 * rng.normal(size=(count, scalings.n_d))
-    y = 0.3 * rng.normal(size=(count, scalings.n_g))
-    return nt.moved(start, scalings, x, y)[0]
 
 
 @pytest.mark.parametrize("hermitian", [True, False])
@@ -76,7 +67,7 @@ def test_gradient_and_hessian_of_the_bound_match_finite_differences(blocks, herm
     rng = np.random.default_rng(1)
     sc = Scalings(block_structure(blocks), hermitian)
     M = _random(rng, 3, sc.size)
-    frame = _point(rng, sc, 3)
+    frame = random_frame(rng, sc, 3)
     K = sc.n_d + sc.n_g
 
     def top(z):
@@ -94,7 +85,7 @@ def test_smoothed_bound_derivatives_match_finite_differences(blocks, hermitian):
     rng = np.random.default_rng(2)
     sc = Scalings(block_structure(blocks), hermitian)
     M = _random(rng, 3, sc.size)
-    frame = _point(rng, sc, 3)
+    frame = random_frame(rng, sc, 3)
     K = sc.n_d + sc.n_g
     s = 0.05 * np.abs(nt.evaluate(M, frame).top)
 
@@ -118,7 +109,7 @@ def test_frame_keeps_d_and_g_and_the_balanced_pencil_is_the_generalised_one():
     rng = np.random.default_rng(3)
     sc = Scalings(block_structure([[-2, 0], [2, 0], [1, 1]]), True)
     M = _random(rng, 4, sc.size)
-    frame = _point(rng, sc, 4)
+    frame = random_frame(rng, sc, 4)
     D, G = frame.matrices()
     again = nt.frame_from(D.copy(), G.copy(), sc)
     assert np.allclose(nt.evaluate(M, again).lam, nt.evaluate(M, frame).lam, atol=1e-12)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from frames import random_frame
 
 from flexsat.robust import block_structure
 from flexsat.robust import newton as nt
@@ -36,16 +37,6 @@ CASES = [
 def _random(rng: np.random.Generator, count: int, n: int) -> np.ndarray:
     M = rng.normal(size=(count, n, n)) + 1j * rng.normal(size=(count, n, n))
     return M / np.linalg.norm(M, axis=(1, 2))[:, None, None]
-
-
-def _point(rng: np.random.Generator, scalings: Scalings, count: int) -> nt.Frame:
-    """A random frame: D = exp(X), G = Y from identity."""
-    N = scalings.size
-    eye = np.broadcast_to(np.eye(N, dtype=complex), (count, N, N)).copy()
-    start = nt.frame_from(eye, np.zeros_like(eye), scalings)
-    x = 0.3 * rng.normal(size=(count, scalings.n_d))
-    y = 0.3 * rng.normal(size=(count, scalings.n_g))
-    return nt.moved(start, scalings, x, y)[0]
 
 
 def _close(a: np.ndarray, b: np.ndarray, rtol: float = 1e-10) -> bool:
@@ -173,7 +164,7 @@ def test_smoothed_and_smooth_derivatives_equal_the_dense_formulas(
     rng = np.random.default_rng(12)
     sc = Scalings(block_structure(blocks), hermitian)
     M = _random(rng, 4, sc.size)
-    eig = nt.evaluate(M, _point(rng, sc, 4))
+    eig = nt.evaluate(M, random_frame(rng, sc, 4))
     N = sc.size
     for cols in (np.array([N - 1]), np.arange(max(N - 3, 0), N)):
         alpha, beta = nt.derivative_forms(eig, sc, cols)
@@ -205,7 +196,7 @@ def test_a_retry_from_the_handed_on_terms_is_the_retry_that_forms_them(blocks, h
     rng = np.random.default_rng(13)
     sc = Scalings(block_structure(blocks), hermitian)
     M = _random(rng, 4, sc.size)
-    frame = _point(rng, sc, 4)
+    frame = random_frame(rng, sc, 4)
     s = 1e-3 * np.abs(nt.evaluate(M, frame).top)
     first = nt.minimise_bound(M, sc, frame, 1e-12, 2, smoothing=s)
     known = np.array([True, False, True, True])
