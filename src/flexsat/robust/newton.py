@@ -45,6 +45,7 @@ __all__ = [
     "Eigen",
     "Frame",
     "NewtonResult",
+    "Terms",
     "balanced",
     "d_floors",
     "derivative_forms",
