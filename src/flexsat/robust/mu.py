@@ -381,36 +381,26 @@ def mu(
         upper[rows], lower[rows], delta[rows], exact[rows] = found
         rows = rows[~exact[rows]]
         loose, loose_upper = np.zeros(0, dtype=int), np.zeros(0)
-    elif eigenvalues and _few_real_scalars(structure):
-        # two or three real scalars: mu itself (candidates of the optimality conditions, the
-        # upper bound proved by excluding zeros from a box), the D-G solver where not proved
+    elif eigenvalues and (_few_real_scalars(structure) or _two_real_parameters(structure)):
+        # two or three real scalars, or two real parameters one or both repeated: mu itself
+        # (candidates of the optimality conditions, or real zeros of resultants; the upper
+        # bound proved by excluding zeros from a box), the D-G solver where not proved
         rows = np.flatnonzero(live)
+        sizes = tuple(b.size for b in structure.blocks)
         with np.errstate(all="ignore"):
             margins = (_REAL_MARGIN, _REAL_LOOSE * float(tol))
-            up, low, found, settled, tight = real_scalar_mu(Ms[rows], margins)
+            if _few_real_scalars(structure):
+                up, low, found, settled, tight = real_scalar_mu(Ms[rows], margins)
+            else:
+                up, low, found, settled, tight = real_pair_mu(Ms[rows], sizes, margins)
         upper[rows], lower[rows], exact[rows] = up, low, settled
-        k = structure.size
-        delta[rows[:, None], np.arange(k), np.arange(k)] = found
-        # proved only at the looser margin (a double-root candidate): the D-G solver too, the
-        # smaller of the two proved upper bounds kept
-        loose = rows[settled & ~tight]
-        loose_upper = upper[loose]
-        rows = rows[~settled | ~tight]
-    elif eigenvalues and _two_real_parameters(structure):
-        # two real parameters, one or both repeated: mu itself the same way (a polynomial
-        # instead of a multilinear function), the D-G solver where not proved
-        rows = np.flatnonzero(live)
-        sizes = (structure.blocks[0].size, structure.blocks[1].size)
-        with np.errstate(all="ignore"):
-            margins = (_REAL_MARGIN, _REAL_LOOSE * float(tol))
-            up, low, xy, settled, tight = real_pair_mu(Ms[rows], sizes, margins)
-        upper[rows], lower[rows], exact[rows] = up, low, settled
-        diagonal = np.repeat(xy, sizes, axis=1)
-        delta[rows[:, None], np.arange(N), np.arange(N)] = diagonal
-        # the D-G solver too where mu is proved only at the looser margin, or only bounded
-        # (a square proved free of zeros, no zero found), the smaller upper bound kept; not
-        # where no zero lies within 256 ||M||_F: mu <= ||M||_F / 256 is proved, and the D-G
-        # solve (seconds for a large repeated scalar) would only refine a negligible bound
+        # each block's parameter on its slots of the diagonal
+        delta[rows[:, None], np.arange(N), np.arange(N)] = np.repeat(found, sizes, axis=1)
+        # the D-G solver too where mu is proved only at the looser margin (a double-root
+        # candidate), or only bounded (two parameters: a square proved free of zeros, no zero
+        # found; ``up`` is inf elsewhere), the smaller upper bound kept; not where no zero lies
+        # within 256 ||M||_F: mu <= ||M||_F / 256 is proved, and the D-G solve (seconds for a
+        # large repeated scalar) would only refine a negligible bound
         negligible = ~settled & (up <= 1.0 / _PAIR_NEGLIGIBLE)
         exact[rows[negligible]] = True
         loose = rows[(settled & ~tight) | (~settled & np.isfinite(up) & ~negligible)]

@@ -23,8 +23,9 @@ is a curve, and its point of least norm is a corner (f(s r, s' r) = 0) or touche
 square, where the curve is tangent to it: f = df/dy = 0 on the sides x = +-r, f = df/dx = 0 on
 the others; those are found the same way, with df/dy (df/dx) in place of the conjugate. Both
 kinds of candidates, in both variable orders, and the corners are tried for every matrix; each
-is polished by Gauss-Newton steps on f and kept only when verified (|f| below 1e-8 of the
-scale of its rounding error). The smallest norm among them gives the lower bound.
+is polished by Gauss-Newton steps on f, then on det(I - M Delta) itself, and kept only when
+verified (I - M Delta singular to 1e-8 relative, see ``_verified``). The smallest norm among
+them gives the lower bound.
 
 **Upper bound: no zero in a square.** On a box, f is a convex combination of its Bernstein
 coefficients there (the polynomial in the box's coordinates written in the Bernstein basis of
@@ -392,11 +393,6 @@ def _verified(M: np.ndarray, sizes: tuple[int, int], point: np.ndarray) -> np.nd
     return np.array([x, y]) if ratio <= _VERIFY else None
 
 
-def _terms(mag: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """sum_ij mag_ij |x|^i |y|^j at points (S, K, 2): the scale of f's rounding error there."""
-    return np.real(_value(mag.astype(complex), np.abs(pts[..., 0]), np.abs(pts[..., 1])))
-
-
 def _polish(
     coef: np.ndarray, fx: np.ndarray, fy: np.ndarray, pts: np.ndarray, steps: int = 4
 ) -> np.ndarray:
@@ -430,16 +426,6 @@ def _bernstein(n: int) -> np.ndarray:
         for k in range(m + 1):
             U[m, k] = math.comb(m, k) / math.comb(n, k)
     return U
-
-
-def _to_box(n: int, low: np.ndarray, width: np.ndarray) -> np.ndarray:
-    """T (B, n + 1, n + 1): coefficients in v of p(low + width v) = T @ coefficients of p."""
-    k = np.arange(n + 1)
-    binom = np.array([[math.comb(i, kk) for i in range(n + 1)] for kk in range(n + 1)])
-    power = np.clip(k[None, :] - k[:, None], 0, None)  # i - k
-    with np.errstate(all="ignore"):
-        T = binom * low[:, None, None] ** power * width[:, None, None] ** k[None, :, None]
-    return np.where(k[None, :] >= k[:, None], T, 0.0)
 
 
 @functools.cache
