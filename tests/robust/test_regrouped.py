@@ -1,8 +1,7 @@
 """The regrouped derivatives of the D-G bound against their dense formulas.
 
-Newton's smoothing and the kink stage form the Hessians' terms that sum over every eigenvector
-as traces tr(E_k U E_l V) gathered from the entries of N x N matrices, and the forms
-X^H E_k Z summed by parameter from their entries (:mod:`flexsat.robust.scalings`). Each is
+Newton's smoothing and the kink stage form the forms X^H E_k Z summed by parameter from their
+entries (:mod:`flexsat.robust.scalings`), and the Hessians' terms from them. Each is
 checked here against the formula it replaces, written densely with the basis matrices
 (the products (E_k X)^H (E_l Z) and V^H E_k V over every basis matrix), on random cases of
 every block class, to ~1e-10 relative.
@@ -132,7 +131,7 @@ def _dense_smooth(eig: nt.Eigen, sc: Scalings):
 
 
 @pytest.mark.parametrize(("blocks", "hermitian"), CASES)
-def test_forms_and_pair_traces_equal_the_dense_formulas(blocks, hermitian):
+def test_forms_equal_the_dense_formulas(blocks, hermitian):
     rng = np.random.default_rng(11)
     sc = Scalings(block_structure(blocks), hermitian)
     N = sc.size
@@ -141,26 +140,10 @@ def test_forms_and_pair_traces_equal_the_dense_formulas(blocks, hermitian):
     Z = rng.normal(size=(3, N, 2)) + 1j * rng.normal(size=(3, N, 2))
     assert _close(sc.d_forms(X, Z), _dense_forms(X, E, Z))
     assert _close(sc.g_forms(X, Z), _dense_forms(X, F, Z))
-    U = rng.normal(size=(3, N, N)) + 1j * rng.normal(size=(3, N, N))
-    V = rng.normal(size=(3, N, N)) + 1j * rng.normal(size=(3, N, N))
-    assert _close(sc.d_traces(U, V), np.einsum("kab,sbc,lcd,sda->skl", E, U, E, V))
-    assert _close(sc.d_traces(None, V), np.einsum("kab,lbd,sda->skl", E, E, V))
-    assert sc.dg_traces(U, V).shape == (3, sc.n_d, sc.n_g)
-    if sc.n_g:
-        assert _close(sc.dg_traces(U, V), np.einsum("kab,sbc,lcd,sda->skl", E, U, F, V))
-        assert _close(sc.dg_traces(None, V), np.einsum("kab,lbd,sda->skl", E, F, V))
-    # a transposed (non-contiguous) argument gives the same
-    Ut = np.swapaxes(np.ascontiguousarray(np.swapaxes(U, 1, 2)), 1, 2)
-    assert _close(sc.d_traces(Ut, V), sc.d_traces(U, V), 1e-14)
 
 
-@pytest.mark.parametrize("traces", [0, None], ids=["traces", "products"])
 @pytest.mark.parametrize(("blocks", "hermitian"), CASES)
-def test_smoothed_and_smooth_derivatives_equal_the_dense_formulas(
-    blocks, hermitian, traces, monkeypatch
-):
-    # both ways of forming the terms summed over every eigenvector, whatever the size
-    monkeypatch.setattr(nt, "_TRACES_FROM", traces)
+def test_smoothed_and_smooth_derivatives_equal_the_dense_formulas(blocks, hermitian):
     rng = np.random.default_rng(12)
     sc = Scalings(block_structure(blocks), hermitian)
     M = _random(rng, 4, sc.size)

@@ -88,14 +88,6 @@ _GROW = 0.75
 # approached only in the limit, or at the end of a curved valley), at most this many times
 _EXTEND = 1.1
 _EXTENSIONS = 6
-# the smoothed bound's Hessian can take its terms summed over every eigenvector as traces
-# gathered from N x N matrices (O(K^2), _add_traced_terms) where N times the eigenvectors that
-# carry weight is at least this, instead of products of the derivative forms (O(K^2 N P),
-# BLAS). Off (None): at the drive-angle study's sizes (K = 137, N = 10 or 23, P <= 5) the
-# products are as fast up to N P ~ 60 and the traces 1.2-1.5x faster beyond, but their other
-# rounding moves the full Hermitian bounds, which stop short of the infimum at points that
-# depend on it, by up to 3 % (BENCHMARKS.md, "Newton's smoothing at K = 137")
-_TRACES_FROM: int | None = None
 
 
 @dataclass(frozen=True)
@@ -508,12 +500,6 @@ def second_order(eig: Eigen, scalings: Scalings, cols: np.ndarray, Y: np.ndarray
         Real symmetric.
     """
     level = np.mean(eig.lam[:, cols], axis=1)
-    if _TRACES_FROM is not None and eig.V.shape[1] * len(cols) >= _TRACES_FROM:
-        # sum_pq Y_qp w_p^H E_k E_l w_q = tr(E_k E_l W_c Y W_c^H): gathered from one N x N matrix
-        Wc, Vc = eig.W[:, :, cols], eig.V[:, :, cols]
-        inner = Wc @ Y @ _adjoint(Wc) - level[:, None, None] * (Vc @ Y @ _adjoint(Vc))
-        H = np.real(scalings.d_traces(None, inner))
-        return 0.5 * (H + np.swapaxes(H, 1, 2))
     Xw = scalings.d_apply(eig.W[:, :, cols])  # (S, n_d, N, Q)
     Xv = scalings.d_apply(eig.V[:, :, cols])
     # sum_apq conj(X_kap) X_laq Y_qp as one batched product: (X Y^H) against X
@@ -645,9 +631,6 @@ def _smoothed_derivatives(
     H = np.real(gram(Ct * Gamma[:, None], Ct))
     H -= grad[:, :, None] * grad[:, None, :] / smoothing[:, None, None]
     n_d = scalings.n_d
-    if _TRACES_FROM is not None and N * count >= _TRACES_FROM:
-        _add_traced_terms(H, eig, scalings, cols, w, lc)
-        return grad, 0.5 * (H + np.swapaxes(H, 1, 2))
     # tr(grad F d2C~): the terms of B^-1/2 A B^-1/2 quadratic in the step (products over the
     # whole of beta, zero on the G parameters as it is: the same rounding as products over its
     # D rows would not have, BLAS's order of summation depending on the shapes)
@@ -662,44 +645,6 @@ def _smoothed_derivatives(
     extra -= gram(Xv * (w * lc)[:, None, None, :], Xv)
     H[:, :n_d, :n_d] += np.real(extra)
     return grad, 0.5 * (H + np.swapaxes(H, 1, 2))
-
-
-def _add_traced_terms(
-    H: np.ndarray,
-    eig: Eigen,
-    scalings: Scalings,
-    cols: np.ndarray,
-    w: np.ndarray,
-    lc: np.ndarray,
-) -> None:
-    """Add to H (S, K, K) the terms of the smoothed bound's Hessian that sum over every
-    eigenvector j (:func:`_smoothed_derivatives`), as traces of the basis matrices with N x N
-    matrices gathered from their entries (:meth:`Scalings.d_traces`): O(K^2) per matrix where
-    the products of the forms cost O(K^2 N P), P the eigenvectors that carry weight.
-
-    With V V^H = I: sum_ji w_i conj(beta_k[j, i]) alpha_l[j, i] = tr(E_k A_l R), R = V_c diag(w)
-    V_c^H, A_l = Mh^H E_l Mh or j (F_l Mh - Mh^H F_l); sum_ji w_i (1.5 lc_i + 0.5 lambda_j)
-    conj(beta_k) beta_l = 1.5 tr(E_k E_l R') + 0.5 tr(E_k C E_l R), R' = V_c diag(w lc) V_c^H;
-    and the curvature of exp(X), tr(E_k E_l (Q - R')), Q = W_c diag(w) W_c^H.
-    """
-    lam, V, W = eig.lam, eig.V, eig.W
-    n_d = scalings.n_d
-    Vc, Wc = V[:, :, cols], W[:, :, cols]
-    VcH = _adjoint(Vc)
-    with np.errstate(all="ignore"):
-        R = (Vc * w[:, None, :]) @ VcH
-        Rl = (Vc * (w * lc)[:, None, :]) @ VcH
-        Q = (Wc * w[:, None, :]) @ _adjoint(Wc)
-        MR = (Wc * w[:, None, :]) @ VcH  # Mh R
-        MhH = V @ _adjoint(W)
-        C = (V * lam[:, None, :]) @ _adjoint(V)
-        X = scalings.d_traces(MhH, MR)
-        dd = scalings.d_traces(None, 0.5 * Rl + Q) + 0.5 * scalings.d_traces(C, R)
-        H[:, :n_d, :n_d] += np.real(dd - X - np.swapaxes(X, 1, 2))
-        if scalings.n_g:
-            XG = np.real(1j * (scalings.dg_traces(None, MR) - scalings.dg_traces(MhH, R)))
-            H[:, :n_d, n_d:] -= XG
-            H[:, n_d:, :n_d] -= np.swapaxes(XG, 1, 2)
 
 
 def _curvatures(eigenvalues: np.ndarray) -> np.ndarray:

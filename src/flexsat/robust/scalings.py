@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import sparse
 
 from flexsat.robust.blocks import BlockStructure
 
@@ -163,9 +162,6 @@ class Scalings:
             None if np.all(np.bincount(e.param, minlength=1) <= 2) else R
             for e, R in ((self._d, self._reduce_d), (self._g, self._reduce_g))
         )
-        # the pair traces' gathers and sums (made on first use)
-        self._pairs: dict[tuple[str, str, bool], tuple[np.ndarray, ...]]
-        self._pairs = {}
         # per-slot values of diagonal basis matrices: (count, N)
         self._slots_d, self._slots_g = (
             np.real(e.dense()[:, np.arange(e.size), np.arange(e.size)]) for e in (self._d, self._g)
@@ -323,77 +319,6 @@ class Scalings:
         """
         values = X[:, self._g.b, self._g.a] * self._g.coef
         return values @ self._reduce_g.T
-
-    def d_traces(self, U: np.ndarray | None, V: np.ndarray) -> np.ndarray:
-        """The traces tr(E_k U E_l V) over pairs of D basis matrices.
-
-        Gathered from the entries of U and V (tr(E_k U E_l V) = U_bc V_da for E_k = e_a e_b^T,
-        E_l = e_c e_d^T): O(entries^2) per matrix, where the products (E_k X)^H (E_l Z) of
-        N x P matrices that they stand for cost O(n_d^2 N P).
-
-        Parameters
-        ----------
-        U : ndarray, shape (S, N, N), or None
-            Matrices (None: the identity, tr(E_k E_l V)).
-        V : ndarray, shape (S, N, N)
-            Matrices.
-
-        Returns
-        -------
-        ndarray, complex, shape (S, n_d, n_d)
-        """
-        return self._pair_traces(U, V, "d", "d")
-
-    def dg_traces(self, U: np.ndarray | None, V: np.ndarray) -> np.ndarray:
-        """The traces tr(E_k U F_l V) over a D and a G basis matrix (:meth:`d_traces`).
-
-        Parameters
-        ----------
-        U : ndarray, shape (S, N, N), or None
-            Matrices (None: the identity).
-        V : ndarray, shape (S, N, N)
-            Matrices.
-
-        Returns
-        -------
-        ndarray, complex, shape (S, n_d, n_g)
-        """
-        return self._pair_traces(U, V, "d", "g")
-
-    def _pair_traces(self, U: np.ndarray | None, V: np.ndarray, left: str, right: str):
-        S, N, _ = V.shape
-        e1, e2 = (self._d if side == "d" else self._g for side in (left, right))
-        if self.diagonal:
-            # sum_ac e_k[a] U[a, c] f_l[c] V[c, a]: two small products with the slot values
-            first = self._slots_d if left == "d" else self._slots_g
-            second = self._slots_d if right == "d" else self._slots_g
-            inner = np.swapaxes(V, 1, 2)
-            if U is not None:
-                inner = U * inner
-            else:
-                inner = inner * np.eye(N)
-            return first @ inner @ second.T
-        key = (left, right, U is None)
-        if key not in self._pairs:
-            # U[b_k, a_l] and V[b_l, a_k] over the pairs of entries (those with b_k = a_l for
-            # U = I), as indices into the flattened matrices; the entries' coefficients; and
-            # the sums of the pairs by pair of parameters, a sparse (n_1 n_2, pairs) matrix
-            at_u = (e1.b[:, None] * N + e2.a[None, :]).ravel()
-            at_v = (e2.b[None, :] * N + e1.a[:, None]).ravel()
-            coef = np.outer(e1.coef, e2.coef).ravel()
-            pair = (e1.param[:, None] * e2.count + e2.param[None, :]).ravel()
-            if U is None:
-                keep = np.flatnonzero((e1.b[:, None] == e2.a[None, :]).ravel())
-                at_u, at_v, coef, pair = at_u[keep], at_v[keep], coef[keep], pair[keep]
-            shape = (e1.count * e2.count, pair.size)
-            sums = sparse.csr_matrix((np.ones(pair.size), (pair, np.arange(pair.size))), shape)
-            self._pairs[key] = (at_u, at_v, coef, sums)
-        at_u, at_v, coef, sums = self._pairs[key]
-        terms = np.take(V.reshape(S, N * N), at_v, axis=1)
-        if U is not None:
-            terms *= np.take(U.reshape(S, N * N), at_u, axis=1)
-        terms *= coef
-        return (sums @ terms.T).T.reshape(S, e1.count, e2.count)
 
     def d_apply(self, X: np.ndarray) -> np.ndarray:
         """The products E_k X with the D basis.
