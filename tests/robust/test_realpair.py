@@ -184,3 +184,43 @@ def test_a_drive_angle_beside_a_hub_inertia():
     # (the distance to singularity, relative as in the verification of a zero: 1e-8 there)
     size = np.linalg.norm(M, 2) * np.maximum(np.abs(X), np.abs(Y))
     assert np.min(sv[..., -1] / np.maximum(size, 1e-300)) > 1e-7
+
+
+def test_a_stack_of_mixed_degrees_gives_each_matrix_its_own_result():
+    """The candidates are found for the whole stack at once, grouped by the polynomials'
+    degrees: matrices whose degrees differ (a second block that M maps to zero: f has degree 0
+    in y exactly) sit beside generic ones and rank-one ones (rounding-level leading
+    coefficients), and each must get what it gets alone, and its closed form where known."""
+    rng = np.random.default_rng(77)
+    sizes = (2, 3)
+    N = sum(sizes)
+    stack, expected = [], []
+    # rank one: the zero solves [Re a, Re b; Im a, Im b] (x, y) = (1, 0)
+    u = rng.normal(size=N) + 1j * rng.normal(size=N)
+    v = rng.normal(size=N) + 1j * rng.normal(size=N)
+    a, b = v[:2] @ u[:2], v[2:] @ u[2:]
+    x, y = np.linalg.solve([[a.real, b.real], [a.imag, b.imag]], [1.0, 0.0])
+    stack.append(np.outer(u, v))
+    expected.append(1.0 / max(abs(x), abs(y)))
+    # rows of the second block zero: f = det(I - x M1), mu = the largest real |eigenvalue|
+    V = rng.normal(size=(2, 2)) + 1j * rng.normal(size=(2, 2))
+    M1 = V @ np.diag([0.7, -1.3]) @ np.linalg.inv(V)
+    M = np.zeros((N, N), complex)
+    M[:2, :2] = M1
+    M[:2, 2:] = rng.normal(size=(2, 3))
+    stack.append(M)
+    expected.append(1.3)
+    # generic complex and real ones (no closed form)
+    stack += [rng.normal(size=(N, N)) + 1j * rng.normal(size=(N, N)), rng.normal(size=(N, N))]
+    expected += [None, None]
+    stack = np.array(stack)
+    scale = np.linalg.norm(stack, axis=(1, 2))
+    unit = stack / scale[:, None, None]
+    together = real_pair_mu(unit, sizes, MARGINS)
+    for s in range(len(stack)):
+        alone = real_pair_mu(unit[s : s + 1], sizes, MARGINS)
+        for joint, single in zip(together, alone, strict=True):
+            np.testing.assert_allclose(joint[s], single[0], rtol=1e-12, atol=0)
+        if expected[s] is not None:
+            assert together[3][s]
+            assert together[1][s] * scale[s] == pytest.approx(expected[s], rel=1e-8)

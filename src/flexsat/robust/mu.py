@@ -151,7 +151,7 @@ class MuBounds:
         then mu to the rounding allowance of the eigenvalues), or, for two or three real
         scalars, proved by excluding the zeros of det(I - M Delta) from the cube of radius
         (1 - m) / lower (:mod:`flexsat.robust.realmu`; ``upper = lower / (1 - m)``, m = 1e-9,
-        or tol / 10 where the tighter proof fails and the D-G bound is not below it); for two
+        or tol / 10 where the tighter proof fails: a gap within tol already); for two
         real parameters with repetition, the same with polynomials (:mod:`realpair`), or,
         where no zero is found near, ``upper`` = 1 / rho for the largest square of side 2 rho
         proved free of zeros where that is below the D-G bound (``lower`` is then the D-G
@@ -390,22 +390,23 @@ def mu(
         with np.errstate(all="ignore"):
             margins = (_REAL_MARGIN, _REAL_LOOSE * float(tol))
             if _few_real_scalars(structure):
-                up, low, found, settled, tight = real_scalar_mu(Ms[rows], margins)
+                up, low, found, settled, _ = real_scalar_mu(Ms[rows], margins)
             else:
-                up, low, found, settled, tight = real_pair_mu(Ms[rows], sizes, margins)
+                up, low, found, settled, _ = real_pair_mu(Ms[rows], sizes, margins)
         upper[rows], lower[rows], exact[rows] = up, low, settled
         # each block's parameter on its slots of the diagonal
         delta[rows[:, None], np.arange(N), np.arange(N)] = np.repeat(found, sizes, axis=1)
-        # the D-G solver too where mu is proved only at the looser margin (a double-root
-        # candidate), or only bounded (two parameters: a square proved free of zeros, no zero
-        # found; ``up`` is inf elsewhere), the smaller upper bound kept; not where no zero lies
-        # within 256 ||M||_F: mu <= ||M||_F / 256 is proved, and the D-G solve (seconds for a
-        # large repeated scalar) would only refine a negligible bound
+        # the D-G solver too where mu is only bounded (two parameters: a square proved free of
+        # zeros, no zero found; ``up`` is inf elsewhere), the smaller upper bound kept; not
+        # where mu is proved at the looser margin (a double-root candidate: the gap is
+        # _REAL_LOOSE tol, and a D-G bound, never below mu, could lower it by no more), nor
+        # where no zero lies within 256 ||M||_F: mu <= ||M||_F / 256 is proved, and the D-G
+        # solve (seconds for a large repeated scalar) would only refine a negligible bound
         negligible = ~settled & (up <= 1.0 / _PAIR_NEGLIGIBLE)
         exact[rows[negligible]] = True
-        loose = rows[(settled & ~tight) | (~settled & np.isfinite(up) & ~negligible)]
+        loose = rows[~settled & np.isfinite(up) & ~negligible]
         loose_upper = upper[loose]
-        rows = rows[(~settled | ~tight) & ~negligible]
+        rows = rows[~settled & ~negligible]
     else:
         rows = np.flatnonzero(live)
         loose, loose_upper = np.zeros(0, dtype=int), np.zeros(0)

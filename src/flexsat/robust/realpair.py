@@ -62,6 +62,9 @@ MAX_SIZE = 12
 _VERIFY = 1e-8
 # a root of a pencil or polynomial is tried as a real one when |Im| <= _NEAR_REAL (|root| + 1)
 _NEAR_REAL = 1e-3
+# a resultant's leading matrix coefficient is divided by (its companion form) below this
+# condition number; above it the pencil goes through the QZ algorithm
+_LEADING_COND = 1e8
 # the square's proof goes _DEPTH halvings deep (a zero at 1e-9 of the side needs ~30), with at
 # most _FRONTIER boxes in all (the boxes per matrix and the rounding allowance are realmu's)
 _DEPTH = 30
@@ -310,87 +313,238 @@ def _roots(p: np.ndarray) -> np.ndarray:
     return np.roots(p[: top[-1] + 1][::-1])
 
 
-def _near_real(z: np.ndarray) -> np.ndarray:
-    return z[np.abs(z.imag) <= _NEAR_REAL * (np.abs(z) + 1.0)].real
-
-
 def _candidates(M: np.ndarray, sizes: tuple[int, int], coef: np.ndarray) -> np.ndarray:
-    """The verified real zero of least norm of each f, (S, 2) (nan where none is found)."""
+    """The verified real zero of least norm of each f, (S, 2) (nan where none is found).
+
+    Vectorised over the stack: the resultants' eigenvalues of every matrix whose degrees are
+    the same are found together (:func:`_resultant_roots_batch`), and so are the roots in the
+    free variable, the corners, the polishing and the verification; where the stack shares
+    nothing (degrees that differ, a leading coefficient too small to divide by) the matrices
+    go one at a time through :func:`_resultant_roots` and :func:`_roots`."""
     S = coef.shape[0]
     fx, fy = _partials(coef)
+    owners, xs, ys = [], [], []
+    # y eliminated (x = t), then x eliminated (y = t): with the conjugate (complex f) and
+    # with the partial derivative along the free variable (real f: tangency)
+    for swap in (False, True):
+        P = np.swapaxes(coef, 1, 2) if swap else coef
+        for Q in (np.swapaxes(fx, 1, 2) if swap else fy, np.conj(P)):
+            owner_t, t = _resultant_roots_batch(P, Q)
+            owner_t, t = _near_real_items(owner_t, t)
+            if t.size == 0:
+                continue
+            # g(u) = f(t, u): coefficients in the free variable, one polynomial per t
+            g = np.einsum("kab,ka->kb", P[owner_t], t[:, None] ** np.arange(P.shape[1]))
+            which, u = _roots_batch(g)
+            which, u = _near_real_items(which, u)
+            owner, t = owner_t[which], t[which]
+            owners.append(owner)
+            xs.append(u if swap else t)
+            ys.append(t if swap else u)
+    # the corners: f(r, s r) = 0
+    a, b = coef.shape[1:]
+    for sign in (1.0, -1.0):
+        p = np.zeros((S, a + b - 1), complex)
+        for i in range(a):
+            p[:, i : i + b] += coef[:, i] * sign ** np.arange(b)
+        owner, r = _near_real_items(*_roots_batch(p))
+        owners.append(owner)
+        xs.append(r)
+        ys.append(sign * r)
     best = np.full((S, 2), np.nan)
-    for s in range(S):
-        c = coef[s]
-        points = []
-        # y eliminated (x = t), then x eliminated (y = t): with the conjugate (complex f) and
-        # with the partial derivative along the free variable (real f: tangency)
-        for swap in (False, True):
-            P = c.T if swap else c
-            partner = (fx[s].T if swap else fy[s], np.conj(P))
-            for Q in partner:
-                for t in _near_real(_resultant_roots(P, Q)):
-                    g = P.T @ (t ** np.arange(P.shape[0]))  # coefficients in the free variable
-                    for u in _near_real(_roots(g)):
-                        points.append((u, t) if swap else (t, u))
-        # the corners: f(r, s r) = 0
-        a, b = c.shape
-        for sign in (1.0, -1.0):
-            p = np.zeros(a + b - 1, complex)
-            for i in range(a):
-                p[i : i + b] += c[i] * sign ** np.arange(b)
-            for r in _near_real(_roots(p)):
-                points.append((r, sign * r))
-        if not points:
-            continue
-        pts = np.array(points, dtype=float)
-        pts = _polish(c[None], fx[s][None], fy[s][None], pts[None])[0]
-        norms = np.max(np.abs(pts), axis=1)
-        usable = np.all(np.isfinite(pts), axis=1) & (norms > 0)
-        pts, norms = pts[usable], norms[usable]
-        for k in np.argsort(norms):
-            point = _verified(M[s], sizes, pts[k])
-            if point is not None:
-                best[s] = point
-                break
+    owner = np.concatenate(owners)
+    if owner.size == 0:
+        return best
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    # each matrix's candidates in a row of a padded (S, K) array, then polished together
+    order = np.argsort(owner, kind="stable")
+    owner, x, y = owner[order], x[order], y[order]
+    count = np.bincount(owner, minlength=S)
+    slot = np.arange(owner.size) - np.repeat(np.cumsum(count) - count, count)
+    pts = np.full((S, int(count.max()), 2), np.nan)
+    pts[owner, slot, 0], pts[owner, slot, 1] = x, y
+    pts = _polish(coef, fx, fy, pts)[owner, slot]
+    norms = np.max(np.abs(pts), axis=1)
+    usable = np.all(np.isfinite(pts), axis=1) & (norms > 0)
+    owner, pts, norms = owner[usable], pts[usable], norms[usable]
+    point, ok = _verified(M[owner], sizes, pts)
+    # the candidate of least (polished) norm that verifies, per matrix
+    owner, point, norms = owner[ok], point[ok], norms[ok]
+    first = np.lexsort((norms, owner))
+    owner, point = owner[first], point[first]
+    lead = np.ones(owner.size, dtype=bool)
+    lead[1:] = owner[1:] != owner[:-1]
+    best[owner[lead]] = point[lead]
     return best
 
 
-def _verified(M: np.ndarray, sizes: tuple[int, int], point: np.ndarray) -> np.ndarray | None:
-    """The candidate ``point`` (x, y) after Gauss-Newton steps on det(I - M Delta) itself, when
-    I - M Delta is then singular to 1e-8 relative (its smallest singular value at most 1e-8
-    ||M||_2 ||Delta||_2: I - M' Delta is singular for some M' within 1e-8 ||M||_2 of M); None
-    otherwise."""
-    N = M.shape[0]
+def _near_real_items(owner: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The near-real values of z (flat, each with its owner) as real numbers."""
+    keep = np.abs(z.imag) <= _NEAR_REAL * (np.abs(z) + 1.0)
+    return owner[keep], z[keep].real
+
+
+def _degrees(P: np.ndarray, axis: int) -> np.ndarray:
+    """The degree of each P (coefficients (S, a, b)) along ``axis`` (1 or 2; -1 for zero)."""
+    nonzero = np.any(P != 0, axis=3 - axis)  # (S, length along axis)
+    last = nonzero.shape[1] - 1 - np.argmax(nonzero[:, ::-1], axis=1)
+    return np.where(np.any(nonzero, axis=1), last, -1)
+
+
+def _resultant_roots_batch(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_resultant_roots` of each pair (P[s], Q[s]), flat: (owner, root).
+
+    Matrices with the same degrees share one linearised Sylvester matrix polynomial shape;
+    where its leading matrix coefficient is well conditioned, the pencil is the standard
+    eigenproblem of its block companion matrix, solved for all of them in one call; the
+    others go through the QZ algorithm one at a time."""
+    m, n = _degrees(P, 2), _degrees(Q, 2)
+    owners, roots = [], []
+    valid = (m >= 1) & (n >= 0)
+    keys = np.stack([m, n], axis=1)
+    single = []
+    for key in np.unique(keys[valid], axis=0):
+        mk, nk = int(key[0]), int(key[1])
+        rows = np.flatnonzero(valid & (m == mk) & (n == nk))
+        size = mk + nk
+        d = max(P.shape[1], Q.shape[1]) - 1
+        syl = np.zeros((rows.size, d + 1, size, size), complex)
+        for row in range(nk):
+            for j in range(mk + 1):
+                syl[:, : P.shape[1], row, row + mk - j] = P[rows, :, j]
+        for row in range(mk):
+            for j in range(nk + 1):
+                syl[:, : Q.shape[1], nk + row, row + nk - j] = Q[rows, :, j]
+        present = np.any(syl != 0, axis=(2, 3))  # (G, d + 1)
+        top = d - np.argmax(present[:, ::-1], axis=1)
+        top = np.where(np.any(present, axis=1), top, 0)
+        for dk in np.unique(top):
+            part = rows[top == dk]
+            if dk == 0:
+                continue
+            sub = syl[top == dk, : dk + 1]
+            lead = sub[:, dk]
+            with np.errstate(all="ignore"):
+                cond = np.linalg.cond(lead)
+            good = np.isfinite(cond) & (cond < _LEADING_COND)
+            single.extend(part[~good].tolist())
+            if not np.any(good):
+                continue
+            sub = sub[good]
+            G = sub.shape[0]
+            # block companion of lead^-1 (sum_k syl_k t^k): shifts above, the last block row
+            # -lead^-1 [syl_0 ... syl_{d-1}]
+            tail = np.linalg.solve(
+                sub[:, dk], np.concatenate(list(np.moveaxis(sub[:, :dk], 1, 0)), axis=-1)
+            )
+            C = np.zeros((G, dk * size, dk * size), complex)
+            C[:, : (dk - 1) * size, size:] = np.eye((dk - 1) * size)
+            C[:, (dk - 1) * size :, :] = -tail
+            ev = np.linalg.eigvals(C)
+            owners.append(np.repeat(part[good], ev.shape[1]))
+            roots.append(ev.ravel())
+    for s in single:
+        ev = _resultant_roots(P[s], Q[s])
+        owners.append(np.full(ev.size, s))
+        roots.append(ev)
+    if not owners:
+        return np.zeros(0, dtype=int), np.zeros(0, complex)
+    owner, root = np.concatenate(owners), np.concatenate(roots)
+    finite = np.isfinite(root)
+    return owner[finite], root[finite]
+
+
+def _roots_batch(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_roots` of each polynomial p (K, n) (increasing degree), flat: (owner, root).
+    Those of full degree (a leading coefficient above 1e-14 of the largest) are the eigenvalues
+    of their companion matrices, in one call; the others go through :func:`_roots`."""
+    K, n = p.shape
+    owners, roots = [], []
+    if n < 2 or K == 0:
+        return np.zeros(0, dtype=int), np.zeros(0, complex)
+    scale = np.max(np.abs(p), axis=1)
+    full = np.abs(p[:, -1]) > 1e-14 * scale
+    rows = np.flatnonzero(full)
+    if rows.size:
+        C = np.zeros((rows.size, n - 1, n - 1), complex)
+        C[:, 0, :] = -p[rows, -2::-1] / p[rows, -1:]
+        C[:, np.arange(1, n - 1), np.arange(n - 2)] = 1.0
+        ev = np.linalg.eigvals(C)
+        owners.append(np.repeat(rows, n - 1))
+        roots.append(ev.ravel())
+    for k in np.flatnonzero(~full):
+        ev = _roots(p[k])
+        owners.append(np.full(ev.size, k))
+        roots.append(ev)
+    owner, root = np.concatenate(owners), np.concatenate(roots)
+    finite = np.isfinite(root)
+    return owner[finite], root[finite]
+
+
+def _verified(
+    M: np.ndarray, sizes: tuple[int, int], points: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Candidates ``points`` (P, 2) of matrices M (P, N, N) after Gauss-Newton steps on
+    det(I - M Delta) itself, and whether each is verified: I - M Delta is then singular to
+    1e-8 relative (its smallest singular value at most 1e-8 ||M||_2 ||Delta||_2: I - M' Delta
+    is singular for some M' within 1e-8 ||M||_2 of M)."""
+    P, N, _ = M.shape
     first = np.arange(N) < sizes[0]
-    norm = np.linalg.norm(M, 2)
+    norm = np.linalg.norm(M, 2, axis=(1, 2)) if P else np.zeros(0)
+    eye = np.eye(N)
 
-    def distance(x: float, y: float) -> tuple[float, np.ndarray]:
-        A = np.eye(N) - M * np.where(first, x, y)[None, :]
-        smallest = np.linalg.svd(A, compute_uv=False)[-1]
-        return smallest / max(norm * max(abs(x), abs(y)), 1e-300), A
+    def distance(rows: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        A = eye - M[rows] * np.where(first[None, :], x[:, None], y[:, None])[:, None, :]
+        smallest = np.linalg.svd(A, compute_uv=False)[:, -1]
+        scale = np.maximum(norm[rows] * np.maximum(np.abs(x), np.abs(y)), 1e-300)
+        return smallest / scale, A
 
-    x, y = float(point[0]), float(point[1])
+    x, y = points[:, 0].astype(float), points[:, 1].astype(float)
+    if P == 0:
+        return points.copy(), np.zeros(0, dtype=bool)
     with np.errstate(all="ignore"):
-        ratio, A = distance(x, y)
+        ratio, A = distance(np.arange(P), x, y)
+        active = ratio > _VERIFY
         for _ in range(3):
-            if ratio <= _VERIFY:
+            rows = np.flatnonzero(active)
+            if rows.size == 0:
                 break
-            try:
-                f = np.linalg.det(A)
-                inner = np.diag(np.linalg.solve(A, M))
-            except np.linalg.LinAlgError:
-                break
+            Ar, Mr = A[rows], M[rows]
+            f = np.linalg.det(Ar)
+            finite = np.isfinite(f) & (f != 0)
+            solved = np.zeros(Mr.shape, complex)
+            inv_ok = finite.copy()
+            if np.any(finite):
+                try:
+                    solved[finite] = np.linalg.solve(Ar[finite], Mr[finite])
+                except np.linalg.LinAlgError:
+                    for k in np.flatnonzero(finite):
+                        try:
+                            solved[k] = np.linalg.solve(Ar[k], Mr[k])
+                        except np.linalg.LinAlgError:
+                            inv_ok[k] = False
+            inner = np.diagonal(solved, axis1=1, axis2=2)
             # df/dx = -f tr(A^-1 M E_x) (E_x the first block's slots), likewise y
-            fx, fy = -f * np.sum(inner[first]), -f * np.sum(inner[~first])
-            J = np.array([[fx.real, fy.real], [fx.imag, fy.imag]])
-            JJ = J @ J.T
-            ridge = (1e-14 * np.trace(JJ) + 1e-300) * np.eye(2)
-            step = -(J.T @ np.linalg.solve(JJ + ridge, np.array([f.real, f.imag])))
-            trial, A_trial = distance(x + step[0], y + step[1])
-            if not trial < ratio:
-                break
-            x, y, ratio, A = x + step[0], y + step[1], trial, A_trial
-    return np.array([x, y]) if ratio <= _VERIFY else None
+            gx = -f * np.sum(inner[:, first], axis=1)
+            gy = -f * np.sum(inner[:, ~first], axis=1)
+            J = np.stack([np.stack([gx.real, gy.real], -1), np.stack([gx.imag, gy.imag], -1)], -2)
+            JJ = J @ np.swapaxes(J, -1, -2)
+            ridge = (1e-14 * np.trace(JJ, axis1=1, axis2=2) + 1e-300)[:, None, None] * np.eye(2)
+            F = np.stack([f.real, f.imag], -1)
+            step = -(np.swapaxes(J, -1, -2) @ np.linalg.solve(JJ + ridge, F[..., None]))[..., 0]
+            tx, ty = x[rows] + step[:, 0], y[rows] + step[:, 1]
+            trial, A_trial = distance(rows, tx, ty)
+            better = inv_ok & (trial < ratio[rows])
+            take = rows[better]
+            x[take], y[take], ratio[take], A[take] = (
+                tx[better],
+                ty[better],
+                trial[better],
+                A_trial[better],
+            )
+            active[rows[~better]] = False
+            active &= ratio > _VERIFY
+    return np.stack([x, y], -1), ratio <= _VERIFY
 
 
 def _polish(
