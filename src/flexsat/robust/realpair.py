@@ -65,6 +65,9 @@ _NEAR_REAL = 1e-3
 # a resultant's leading matrix coefficient is divided by (its companion form) below this
 # condition number; above it the pencil goes through the QZ algorithm
 _LEADING_COND = 1e8
+# the tangency candidates (a real f's curve of zeros) are sought where ||Im M||_F <= _TANGENCY
+# ||M||_F
+_TANGENCY = 1e-2
 # the square's proof goes _DEPTH halvings deep (a zero at 1e-9 of the side needs ~30), with at
 # most _FRONTIER boxes in all (the boxes per matrix and the rounding allowance are realmu's)
 _DEPTH = 30
@@ -324,12 +327,24 @@ def _candidates(M: np.ndarray, sizes: tuple[int, int], coef: np.ndarray) -> np.n
     S = coef.shape[0]
     fx, fy = _partials(coef)
     owners, xs, ys = [], [], []
+    # the conjugate's resultant vanishes identically for a real f; the tangency candidates
+    # are of a real f's curve of zeros (for a clearly complex f they are not zeros), tried
+    # where M is real to within _TANGENCY
+    size = np.linalg.norm(M, axis=(1, 2))
+    complex_f = np.flatnonzero(np.any(M.imag != 0, axis=(1, 2)))
+    nearly_real = np.flatnonzero(np.linalg.norm(M.imag, axis=(1, 2)) <= _TANGENCY * size)
     # y eliminated (x = t), then x eliminated (y = t): with the conjugate (complex f) and
     # with the partial derivative along the free variable (real f: tangency)
     for swap in (False, True):
         P = np.swapaxes(coef, 1, 2) if swap else coef
-        for Q in (np.swapaxes(fx, 1, 2) if swap else fy, np.conj(P)):
-            owner_t, t = _resultant_roots_batch(P, Q)
+        for Q, rows in (
+            (np.swapaxes(fx, 1, 2) if swap else fy, nearly_real),
+            (np.conj(P), complex_f),
+        ):
+            if rows.size == 0:
+                continue
+            owner_t, t = _resultant_roots_batch(P[rows], Q[rows])
+            owner_t = rows[owner_t]
             owner_t, t = _near_real_items(owner_t, t)
             if t.size == 0:
                 continue
