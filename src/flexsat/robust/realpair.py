@@ -54,7 +54,14 @@ from flexsat.robust.realmu import (
     prove_at_margins,
 )
 
-__all__ = ["FAR", "MAX_SIZE", "NEGLIGIBLE", "pair_coefficients", "real_pair_mu"]
+__all__ = [
+    "FAR",
+    "MAX_SIZE",
+    "NEGLIGIBLE",
+    "no_zero_in_square",
+    "pair_coefficients",
+    "real_pair_mu",
+]
 
 # the largest N handled (the coefficients sum 2^N principal minors)
 MAX_SIZE = 12
@@ -140,7 +147,7 @@ def real_pair_mu(
     tight = np.zeros(S, dtype=bool)
     upper = np.full(S, np.inf)
     prove_at_margins(
-        lambda rows, rho: _no_zero_in_square(coef[rows], mag[rows], rho),
+        lambda rows, rho: no_zero_in_square(coef[rows], mag[rows], rho),
         np.flatnonzero(found),
         r,
         margins,
@@ -159,7 +166,7 @@ def real_pair_mu(
                 c, m = c[:, ::-1], m[:, ::-1]
             if flip_y:
                 c, m = c[:, :, ::-1], m[:, :, ::-1]
-            nowhere[todo] = _no_zero_in_square(c, m, np.ones(todo.size))
+            nowhere[todo] = no_zero_in_square(c, m, np.ones(todo.size))
         settled[rows] = nowhere
         tight[rows] = nowhere
         upper[rows[nowhere]] = 0.0
@@ -169,7 +176,7 @@ def real_pair_mu(
     rows = np.flatnonzero(~settled & found)
     rho = r[rows] * (1.0 - margins[-1])
     while rows.size:
-        done = _no_zero_in_square(coef[rows], mag[rows], rho)
+        done = no_zero_in_square(coef[rows], mag[rows], rho)
         upper[rows[done]] = 1.0 / rho[done]
         rows, rho = rows[~done], rho[~done] / 2.0
         keep = rho >= 1.0
@@ -180,7 +187,7 @@ def real_pair_mu(
     for _ in range(_BISECTIONS + 1):
         if rows.size == 0:
             break
-        done = _no_zero_in_square(coef[rows], mag[rows], 2.0**trial)
+        done = no_zero_in_square(coef[rows], mag[rows], 2.0**trial)
         upper[rows[done]] = np.minimum(upper[rows[done]], 2.0 ** -trial[done])
         low = np.where(done, trial, low)
         high = np.where(done, high, trial)
@@ -611,41 +618,85 @@ def _halves(n: int) -> tuple[np.ndarray, np.ndarray]:
     return left, right
 
 
-def _no_zero_in_square(coef: np.ndarray, mag: np.ndarray, rho: np.ndarray) -> np.ndarray:
-    """Whether f (coefficients (S, a, b), error scales ``mag``) is proved free of zeros on
-    [-rho, rho]^2 (S,), by bisection into boxes each proved by its Bernstein coefficients.
+def no_zero_in_square(
+    coef: np.ndarray, mag: np.ndarray, rho: np.ndarray, extra: np.ndarray | None = None
+) -> np.ndarray:
+    """Whether f(x, y) = sum_ij c_ij x^i y^j is proved free of zeros on the square
+    [-rho, rho]^2, by bisection into boxes each proved by its Bernstein coefficients.
 
     The square is cut into its four quadrants first, on which x = +-rho v, y = +-rho w with
     v, w in [0, 1] scale the coefficients (no cancellation); the halves of a box come from its
     coefficients by de Casteljau's maps (convex combinations), and so do the bounds on their
     errors: those of the error polynomial sum_ij e_ij |x|^i |y|^j (e_ij the coefficients'
-    rounding allowance) on the box, plus a few eps of the coefficients at every split."""
-    S, a, b = coef.shape
+    rounding allowance plus ``extra``) on the box, plus a few eps of the coefficients at every
+    split.
+
+    Parameters
+    ----------
+    coef : ndarray, shape (S, a, b) or (S, V, a, b)
+        The coefficients c_ij of each polynomial (complex); with V, of the V vertices of a
+        family of polynomials per square (every convex combination of them is proved).
+    mag : ndarray, shape like ``coef``
+        The scale of each coefficient's rounding error (:func:`pair_coefficients`).
+    rho : ndarray, shape (S,)
+        The squares' half-sides.
+    extra : ndarray, shape (S, a, b) or like ``coef``, optional
+        Bounds on the coefficients' errors beyond rounding: the proof then holds for every
+        polynomial whose coefficients are within them (of every vertex).
+
+    Returns
+    -------
+    ndarray of bool, shape (S,)
+        Where the square is proved free of zeros (False: not proved within the depth and
+        box budget, or a zero is there).
+
+    Examples
+    --------
+    f = (1 - 2 x)(1 - 3 y) vanishes on x = 1/2 and y = 1/3:
+
+    >>> import numpy as np
+    >>> from flexsat.robust.realpair import no_zero_in_square, pair_coefficients
+    >>> coef, mag = pair_coefficients(np.diag([2.0, 3.0])[None], (1, 1))
+    >>> no_zero_in_square(coef, mag, np.array([0.3])).tolist()
+    [True]
+    >>> no_zero_in_square(coef, mag, np.array([0.34])).tolist()
+    [False]
+    """
+    if coef.ndim == 3:
+        # one polynomial per square: a family of one vertex
+        coef, mag = coef[:, None], mag[:, None]
+    if extra is not None and extra.ndim == 3:
+        extra = extra[:, None]
+    S, V, a, b = coef.shape
     Ux, Uy = _bernstein(a - 1), _bernstein(b - 1)
     (lx, rx), (ly, ry) = _halves(a - 1), _halves(b - 1)
     eps = np.finfo(float).eps
     error = _ROUNDING * eps * (mag * (a + b) + np.abs(coef))
-    powers_x = rho[:, None] ** np.arange(a)  # (S, a)
-    powers_y = rho[:, None] ** np.arange(b)
+    if extra is not None:
+        error = error + extra
+    powers = (rho[:, None] ** np.arange(a))[:, None, :, None] * (rho[:, None] ** np.arange(b))[
+        :, None, None, :
+    ]
     with np.errstate(all="ignore"):
-        scaled = coef * powers_x[:, :, None] * powers_y[:, None, :]
-        scaled_error = error * powers_x[:, :, None] * powers_y[:, None, :]
+        scaled = coef * powers
+        scaled_error = error * powers
     bern, err = [], []
     for sx, sy in itertools.product((1.0, -1.0), repeat=2):
         quadrant = scaled * (sx ** np.arange(a))[:, None] * (sy ** np.arange(b))[None, :]
         bern.append(Ux @ quadrant @ Uy.T)
         err.append(Ux @ (scaled_error + 4 * eps * np.abs(quadrant)) @ Uy.T)
     # (quadrant, matrix) -> matrix-major: box k of matrix s at 4 s + k
-    bern = np.stack(bern, axis=1).reshape(4 * S, a, b)
-    err = np.stack(err, axis=1).reshape(4 * S, a, b)
+    bern = np.stack(bern, axis=1).reshape(4 * S, V, a, b)
+    err = np.stack(err, axis=1).reshape(4 * S, V, a, b)
     owner = np.repeat(np.arange(S), 4)
     proved = np.ones(S, dtype=bool)
+    every = (1, 2, 3)
     for depth in range(_DEPTH + 1):
         if owner.size == 0:
             return proved
         with np.errstate(all="ignore"):
-            free = _hull_excludes_zero(bern.reshape(owner.size, -1), np.max(err, axis=(1, 2)))
-        free &= np.all(np.isfinite(bern), axis=(1, 2)) & np.all(np.isfinite(err), axis=(1, 2))
+            free = _hull_excludes_zero(bern.reshape(owner.size, -1), np.max(err, axis=every))
+        free &= np.all(np.isfinite(bern), axis=every) & np.all(np.isfinite(err), axis=every)
         owner, bern, err = owner[~free], bern[~free], err[~free]
         if owner.size == 0 or depth == _DEPTH:
             break
@@ -655,7 +706,7 @@ def _no_zero_in_square(coef: np.ndarray, mag: np.ndarray, rho: np.ndarray) -> np
             keep = ~over[owner]
             owner, bern, err = owner[keep], bern[keep], err[keep]
         bern, err = _quarters(bern, lx, rx, ly, ry), _quarters(err, lx, rx, ly, ry)
-        err += 4 * eps * np.max(np.abs(bern), axis=(1, 2), keepdims=True)
+        err += 4 * eps * np.max(np.abs(bern), axis=every, keepdims=True)
         owner = np.repeat(owner, 4)
     proved[owner] = False
     return proved
