@@ -82,6 +82,9 @@ _COARSE = 8
 _COARSE_STEPS = 12
 # relative separation of the top two eigenvalues below which the optimum is taken for a kink
 _KINK = 1e-2
+# Newton's kink test where the diagonal layout is the final one (no full Hermitian solve after
+# it): closer, so fewer rows stop at a near kink and need the cluster stage and a second solve
+_KINK_FINAL = 5e-3
 # sequential quadratic programming at kinks: rounds, steps and the step / spread at which it
 # has converged; the relative separation below which Newton's method without the kink test stops
 _KINK_ROUNDS = 2
@@ -776,7 +779,10 @@ def _bounds(
                     Ms[rows], layout, local, tol, steps, meet
                 )
             else:
-                found, found_bound, settled, found_eig = stage(Ms[rows], layout, local, tol, steps)
+                kink = _KINK_FINAL if basis.diagonal else _KINK
+                found, found_bound, settled, found_eig = stage(
+                    Ms[rows], layout, local, tol, steps, kink
+                )
             local = found
             better = found_bound <= bound[rows]
             take = rows[better]
@@ -903,11 +909,12 @@ def _decrement(tol: float) -> float:
 
 
 def _newton_stage(
-    Ms: np.ndarray, basis: Scalings, start: Frame, tol: float, steps: int
+    Ms: np.ndarray, basis: Scalings, start: Frame, tol: float, steps: int, kink: float = _KINK
 ) -> tuple[Frame, np.ndarray, np.ndarray, Eigen]:
-    """Newton's method on the bound, stopping at kinks: the point, its certified bound on mu^2,
-    whether its optimality conditions hold (within ``tol``) and the eigen-decomposition there."""
-    result = minimise_bound(Ms, basis, start, _decrement(tol), steps, _KINK)
+    """Newton's method on the bound, stopping at kinks (top two eigenvalues closer than
+    ``kink`` times the top one): the point, its certified bound on mu^2, whether its optimality
+    conditions hold (within ``tol``) and the eigen-decomposition there."""
+    result = minimise_bound(Ms, basis, start, _decrement(tol), steps, kink)
     settled = result.converged.copy()
     # where it stopped short of its own test (at a kink, or near an optimum approached only as a
     # block's D -> 0), the dual test may show the point optimal already
