@@ -254,3 +254,43 @@ def test_tracked_eigenvalue_and_its_gradient():
         up, _ = _real_eigen(Mrr, q + step, collect, lam)
         down, _ = _real_eigen(Mrr, q - step, collect, lam)
         assert np.allclose(grad[1:, k], (up - down)[1:] / (2 * h), rtol=1e-5, atol=1e-6)
+
+
+def test_top_eigenpair_of_3_by_3_matches_eig():
+    """The closing's dominant eigenpair of 3 x 3 matrices in closed form against LAPACK's
+    ``eig``: the eigenvalue of largest modulus, its right eigenvector (up to a scalar) and the
+    left one normalised to w . v = 1, also for rank one and entries of 1e-150 and 1e150; the
+    degenerate rows (a zero matrix, a defective eigenvalue, a tie in modulus, a double top
+    eigenvalue) fall back to ``eig``."""
+    from flexsat.robust.lower import _left_eigenvector, _top_eigenpair, _top_eigenpair_3
+
+    rng = np.random.default_rng(11)
+    S = 400
+    A = rng.normal(size=(S, 3, 3)) + 1j * rng.normal(size=(S, 3, 3))
+    A[0] = 0.0
+    A[1] = [[2, 1, 0], [0, 2, 0], [0, 0, 1]]  # defective top eigenvalue
+    A[2] = np.diag([1.0, -1.0, 0.5])  # a tie in modulus
+    A[3] = np.diag([3.0, 3.0, 1.0])  # a double top eigenvalue
+    A[4] = np.outer([1.0, 2.0, 1j], [0.5, -1.0, 2.0])  # rank one
+    A[5] *= 1e-150
+    A[6] *= 1e150
+    A[7:100] = np.diag([1.0, 0.3, 0.2 + 0.1j]) + 1e-6 * A[7:100]  # a near-diagonal cluster
+    lam, right, left = _top_eigenpair(A)
+    _, _, _, closed = _top_eigenpair_3(A)
+    assert not np.any(closed[:4])  # the degenerate rows went to eig
+    assert np.all(closed[4:7])
+    assert np.mean(closed) > 0.9
+    ev, V = np.linalg.eig(A)
+    k = np.argmax(np.abs(ev), axis=1)
+    idx = np.arange(S)
+    ref, ref_right, ref_left = ev[idx, k], V[idx, :, k], _left_eigenvector(V, k)
+    scale = np.linalg.norm(A, axis=(1, 2))
+    assert np.all(np.abs(lam - ref) <= 1e-13 * scale)
+    # the projector v w is independent of the eigenvector's scaling
+    P, Pref = right[:, :, None] * left[:, None, :], ref_right[:, :, None] * ref_left[:, None, :]
+    size = np.maximum(np.max(np.abs(Pref), axis=(1, 2)), 1e-300)
+    assert np.all(np.max(np.abs(P - Pref), axis=(1, 2)) <= 1e-10 * size)
+    assert np.allclose(np.abs(np.sum(right * np.conj(right), axis=1)), 1.0)
+    # the residuals, independently of eig
+    res = np.einsum("sij,sj->si", A, right) - lam[:, None] * right
+    assert np.all(np.linalg.norm(res, axis=1) <= 1e-13 * scale)

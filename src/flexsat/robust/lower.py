@@ -282,6 +282,111 @@ def _close_mixed(
     return best, delta
 
 
+def _top_eigenpair(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The eigenvalue of largest modulus of each A (P, n, n), its unit right eigenvector v
+    (P, n) and its left one w (P, n), w A = lam w with w . v = 1 (zero where the eigenvalue is
+    defective to rounding, as :func:`_left_eigenvector`).
+
+    For n = 3 in closed form (:func:`_top_eigenpair_3`, several times cheaper than ``eig`` on
+    the many 3 x 3 matrices of the ascent), ``eig`` on the rows where that is not accurate to
+    rounding and for other n."""
+    P, n, _ = A.shape
+    lam, right, left = np.zeros(P, complex), np.zeros((P, n), complex), np.zeros((P, n), complex)
+    rows = np.arange(P)
+    if n == 3 and P:
+        lam, right, left, ok = _top_eigenpair_3(A)
+        rows = np.flatnonzero(~ok)
+    if rows.size:
+        ev, V = np.linalg.eig(A[rows])
+        k = np.argmax(np.abs(ev), axis=1)
+        idx = np.arange(rows.size)
+        lam[rows], right[rows], left[rows] = ev[idx, k], V[idx, :, k], _left_eigenvector(V, k)
+    return lam, right, left
+
+
+def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of x, y (P, 3), without conjugation: x . c = y . c = 0."""
+    return np.stack(
+        [
+            x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1],
+            x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2],
+            x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0],
+        ],
+        axis=1,
+    )
+
+
+_CUBE_ROOTS = np.exp(2j * np.pi / 3 * np.arange(3))
+
+
+def _top_eigenpair_3(
+    A: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_top_eigenpair` of 3 x 3 matrices A (P, 3, 3) in closed form, and where it is
+    accurate to rounding (P,).
+
+    The characteristic polynomial's roots by Cardano's formula, each polished by two Newton
+    steps on the polynomial; the right (left) eigenvector of the root of largest modulus is the
+    largest cross product of two rows (columns) of A - lam I. Accepted where the top modulus is
+    separated from the next (relative 1e-9, so the choice is ``eig``'s), the top eigenvalue from
+    the others (relative 1e-3: a well-conditioned eigenvector), both residuals
+    ||(A - lam I) v|| and ||w (A - lam I)|| / ||w|| within 1e-13 ||A||_F, and w . v well away
+    from 0.
+    """
+    P = A.shape[0]
+    idx = np.arange(P)
+    with np.errstate(all="ignore"):
+        # on A / ||A||_F: no overflow in the polynomial's coefficients
+        norm = np.sqrt(np.sum(np.abs(A) ** 2, axis=(1, 2)))
+        An = A / np.where(norm > 0, norm, 1.0)[:, None, None]
+        d0, d1, d2 = An[:, 0, 0], An[:, 1, 1], An[:, 2, 2]
+        a01, a10, a02 = An[:, 0, 1], An[:, 1, 0], An[:, 0, 2]
+        a20, a12, a21 = An[:, 2, 0], An[:, 1, 2], An[:, 2, 1]
+        # lam^3 - tr lam^2 + minors lam - det = 0; lam = t + tr / 3, t^3 + p t + q = 0
+        tr = d0 + d1 + d2
+        m12 = d1 * d2 - a12 * a21
+        minors = d0 * d1 - a01 * a10 + d0 * d2 - a02 * a20 + m12
+        det = d0 * m12 - a01 * (a10 * d2 - a12 * a20) + a02 * (a10 * a21 - d1 * a20)
+        mean = tr / 3
+        p = minors - tr * mean
+        q = minors * mean - det - 2 * mean**3
+        disc = np.sqrt(0.25 * q * q + p**3 / 27)
+        # the larger of -q/2 +- disc (no cancellation)
+        plus, minus = -0.5 * q + disc, -0.5 * q - disc
+        u = np.where(np.abs(plus) >= np.abs(minus), plus, minus)
+        C = (u ** (1 / 3))[:, None] * _CUBE_ROOTS
+        lam = C - (p / 3)[:, None] / C + mean[:, None]
+        for _ in range(2):
+            f = ((lam - tr[:, None]) * lam + minors[:, None]) * lam - det[:, None]
+            df = (3 * lam - 2 * tr[:, None]) * lam + minors[:, None]
+            lam = lam - f / df
+        size = np.abs(lam)
+        k = np.argmax(np.where(np.isfinite(size), size, -1.0), axis=1)
+        top = lam[idx, k]
+        others = np.arange(3) != k[:, None]
+        second = np.max(np.where(others, size, -np.inf), axis=1)
+        sep = np.min(np.where(others, np.abs(lam - top[:, None]), np.inf), axis=1)
+        B = An - top[:, None, None] * np.eye(3)
+        rows = [_cross(B[:, i], B[:, j]) for i, j in ((0, 1), (0, 2), (1, 2))]
+        cols = [_cross(B[:, :, i], B[:, :, j]) for i, j in ((0, 1), (0, 2), (1, 2))]
+        v, w = (
+            np.stack(c, 1)[idx, np.argmax(np.stack([np.sum(np.abs(x) ** 2, 1) for x in c], 1), 1)]
+            for c in (rows, cols)
+        )
+        v = v / np.sqrt(np.sum(np.abs(v) ** 2, axis=1))[:, None]
+        wv = np.sum(w * v, axis=1)
+        cos = np.abs(wv) / np.sqrt(np.sum(np.abs(w) ** 2, axis=1))
+        w = w / wv[:, None]
+        res_v = np.sum(np.abs(np.einsum("sij,sj->si", B, v)) ** 2, axis=1)
+        res_w = np.sum(np.abs(np.einsum("si,sij->sj", w, B)) ** 2, axis=1)
+        res_w = res_w / np.sum(np.abs(w) ** 2, axis=1)
+        ok = (second < (1 - 1e-9) * np.abs(top)) & (sep > 1e-3 * np.abs(top))
+        ok &= (res_v <= 1e-26) & (res_w <= 1e-26) & (cos > 1e-3) & (norm > 0)
+        ok &= np.isfinite(top) & np.all(np.isfinite(v), axis=1) & np.all(np.isfinite(w), axis=1)
+        top = top * norm
+    return top, v, w, ok
+
+
 def _left_eigenvector(V: np.ndarray, k: np.ndarray) -> np.ndarray:
     """Row k (S,) of V^-1 for eigenvector matrices V (S, n, n): the left eigenvector w with
     w A = lam w and w . v = 1 for the right one v = V[:, :, k] (S, n). Zero where V is singular
@@ -484,14 +589,9 @@ def _close(parts: _Parts, x: np.ndarray, vector: np.ndarray | None) -> tuple[np.
             else:
                 base = vector.copy()
             sweeps = _ALIGNMENTS
-        idx = np.arange(P)
         for sweep in range(sweeps):
-            ev, V = np.linalg.eig(np.nan_to_num(base @ Mc))
-            k = np.argmax(np.abs(ev), axis=1)
-            lam = ev[idx, k]
-            right = V[idx, :, k]
             # the left eigenvector w (w right = 1): d lam = w Qc dMc right
-            w = _left_eigenvector(V, k)
+            lam, right, w = _top_eigenpair(np.nan_to_num(base @ Mc))
             if sweep == sweeps - 1:
                 break
             base = _align(parts, base, w, np.einsum("sij,sj->si", Mc, right), lam)
