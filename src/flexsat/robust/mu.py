@@ -52,6 +52,7 @@ from threadpoolctl import ThreadpoolController
 
 from flexsat.robust.blocks import BlockStructure, block_structure
 from flexsat.robust.centres import minimise_by_centres
+from flexsat.robust.gevp import minimise_by_dinkelbach
 from flexsat.robust.kinks import cluster_multiplier, minimise_cluster, proved
 from flexsat.robust.lower import ascend, lower_bound
 from flexsat.robust.newton import (
@@ -122,6 +123,11 @@ _STOPPED_GAP = 0.05
 # or / (1 - _REAL_LOOSE tol) where that fails (a candidate found to ~1e-8 only: a double root)
 _REAL_MARGIN = 1e-9
 _REAL_LOOSE = 0.1
+# full Hermitian scalings: the rows that Dinkelbach's method (robust.gevp) brings within this
+# (relative, on mu) of their lower bound skip the smoothing and the method of centres (so that
+# no bound ends looser than those stages would make it by more than this)
+_DINKELBACH_GAP = 1e-5
+_DINKELBACH_SIZE = 100_000
 
 
 @dataclass(frozen=True)
@@ -755,6 +761,44 @@ def _bounds(
             refined[todo] = True
         return lower[rows]
 
+    # Dinkelbach's method where its dense Newton systems are small (K^2 N^2 products per matrix
+    # and iteration: a drive angle's 8 x 8 repeated block, K = 136, is left to the stages after)
+    dinkelbach = (basis.n_d + basis.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE
+
+    def by_dinkelbach(rows: np.ndarray, at: Frame) -> np.ndarray:
+        """Dinkelbach's method on the full Hermitian bound of some rows from their frame
+        ``at``: its point joins the candidates, and the rows it settles (certified within
+        _DINKELBACH_GAP of a lower bound, or at the limit) take it and are done; returns which
+        of ``rows`` are left (their frames, bounds and lower bounds untouched: the stages after
+        start from where they did without it)."""
+        low, low_delta, _ = _power_iteration(
+            Ms[rows], structure, d_osborne[rows], 2, start=vector[rows]
+        )
+        gain = low > lower[rows]
+        low, low_delta = (
+            np.where(gain, low, lower[rows]),
+            np.where(gain[:, None, None], low_delta, delta[rows]),
+        )
+        found, D, G = minimise_by_dinkelbach(Ms[rows], basis, *at.matrices(), low, tol)
+        proof = _certify(Ms[rows], D, G, found)
+        D_all, G_all = identity.copy(), np.zeros_like(Ms)
+        D_all[rows], G_all[rows] = D, G
+        claimed = np.full(S, np.inf)
+        claimed[rows] = found
+        candidates.append((D_all, G_all, claimed))
+        reached = np.sqrt(np.maximum(proof, 0.0))
+        with np.errstate(invalid="ignore"):
+            done = (proof < bound[rows]) & (
+                (reached - low <= _DINKELBACH_GAP * reached) | (proof <= cap[rows])
+            )
+        take = rows[done]
+        if take.size:
+            frame.put(take, frame_from(D[done], G[done], basis))
+            bound[take] = proof[done]
+            lower[take], delta[take] = low[done], low_delta[done]
+            stopped[take[proof[done] <= cap[take]]] = True
+        return ~done
+
     def solve(layout: Scalings, rows: np.ndarray, start: Frame) -> None:
         """Newton's method, then the kink stage where needed, on some rows from ``start``
         (their frame), keeping what improves on the current bound."""
@@ -765,6 +809,9 @@ def _bounds(
                 keep = np.isin(rows, open_rows())
                 keep &= ~trusted[rows] & np.isfinite(bound[rows]) & (bound[rows] > 0)
                 rows, local = rows[keep], local.take(np.flatnonzero(keep))
+                if dinkelbach and not layout.diagonal and rows.size:
+                    keep = by_dinkelbach(rows, local)
+                    rows, local = rows[keep], local.take(np.flatnonzero(keep))
             if rows.size == 0:
                 return
             if stage is _cluster_stage:

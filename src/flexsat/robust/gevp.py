@@ -1,0 +1,276 @@
+"""The D-G upper bound of mu by Dinkelbach's method over a primal-dual interior-point method,
+vectorised over a stack of matrices.
+
+The bound is the generalised eigenvalue problem (GEVP)
+
+    beta* = inf over D > 0, G of lambda_max(A(D, G), D),   A = M^H D M + j (G M - M^H G),
+
+D and G in the basis of :class:`flexsat.robust.scalings.Scalings`. Posed in coordinates where
+the current D is I and scaled to a bound of 1 there, each level solves the semidefinite program
+(an eigenvalue minimisation)
+
+    min { t : t I + D - A(D, G) >= 0, D >= _FLOOR I, trace D = N },
+
+whose minimiser has a bound below 1 exactly where t < 0; the bound there is the next level's
+(Dinkelbach's method, in the form of Crouzeix, Ferland and Schaible for generalised fractional
+programs: the level's normalisation is the current D). The floor on D is a trust region: D
+changes by at most that factor in a level, so an optimum approached only as a block of D tends
+to singular is followed over many levels instead of jumping to the boundary (where the
+recentred coordinates lose every digit). The interior-point method sees no kinks: a cluster of
+any size at the top is as easy as a simple eigenvalue. Each SDP is solved by the HKM
+primal-dual path-following method with Mehrotra's predictor-corrector, batched: one
+(K + 2) x (K + 2) Newton system per matrix and iteration, solved together.
+
+Every point returned is a candidate only: the caller certifies its bound in M's coordinates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexsat.robust.scalings import Scalings, hermitian
+
+__all__ = ["minimise_by_dinkelbach"]
+
+# interior-point iterations per level, Dinkelbach levels, the step's fraction of the way to the
+# boundary, and the duality gap (relative to the level, which is 1 in the scaled coordinates)
+# at which a level's SDP is solved
+_IPM_STEPS = 40
+_LEVELS = 4
+_STEP = 0.95
+_GAP = 1e-10
+# a level's SDP stops once its duality gap is below this fraction of |t| (Dinkelbach's method
+# converges from inexact solves, and the central path keeps D away from singular)
+_INEXACT = 0.3
+# D >= _FLOOR times the current D at each level: D moves by at most that factor a level (the
+# level's minimiser lies on D's boundary where the optimum is approached as D -> singular)
+_FLOOR = 0.1
+# a level that lowers the bound by less than this times tol ends the iteration (converged)
+_PROGRESS = 0.01
+
+
+def _adjoint(X: np.ndarray) -> np.ndarray:
+    return np.conj(np.swapaxes(X, -1, -2))
+
+
+def _inverse_factors(XS: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """L^-1 with L L^H = each matrix of XS (n, B, N, N), positive definite, and where it is."""
+    try:
+        return np.linalg.inv(np.linalg.cholesky(XS)), np.ones(XS.shape[:-2], dtype=bool)
+    except np.linalg.LinAlgError:
+        v, U = np.linalg.eigh(XS)
+        ok = v[..., 0] > 0
+        return _adjoint(U) / np.sqrt(np.where(ok[..., None], v, 1.0))[..., :, None], ok
+
+
+def _steps(
+    Li: np.ndarray, ok: np.ndarray, dX: np.ndarray, dS: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The primal and dual step lengths (at most 1, _STEP of the way to the boundary) from the
+    inverse factors of X and S stacked (:func:`_inverse_factors`)."""
+    b = dX.shape[1]
+    with np.errstate(all="ignore"):
+        C = hermitian(Li @ np.concatenate([dX, dS], axis=1) @ _adjoint(Li))
+    C = np.where(np.isfinite(C), C, 0)
+    w = np.linalg.eigvalsh(C)[..., 0]
+    with np.errstate(divide="ignore"):
+        alpha = np.where(w < 0, -1.0 / w, np.inf)
+    alpha = np.where(ok, alpha, 0.0)
+    primal, dual = np.min(alpha[:, :b], axis=1), np.min(alpha[:, b:], axis=1)
+    return np.minimum(1.0, _STEP * primal), np.minimum(1.0, _STEP * dual)
+
+
+def _direction(
+    parts: tuple[np.ndarray, ...],
+    rhs_y: np.ndarray,
+    corr: np.ndarray | None,
+    sigma_mu: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The HKM direction (dy, dS, dX) for the Schur system and the iterate in ``parts``
+    (system, A0, E, X, S, S^-1), the right-hand side ``rhs_y``, the target sigma mu and
+    Mehrotra's second-order term ``corr`` (dX_aff dS_aff, or None)."""
+    system, A0a, E, Xa, Sa, Si = parts
+    n, K1 = rhs_y.shape
+    N = Xa.shape[-1]
+    rhs = np.concatenate([rhs_y, np.zeros((n, 1))], axis=1)
+    sol = np.linalg.solve(system, rhs[..., None])[..., 0]
+    dy = sol[:, :K1]
+    dS0 = -np.einsum("sk,skij->sij", dy, A0a)
+    dS1 = np.einsum("sk,kij->sij", dy[:, : E.shape[0]], E)
+    dS = np.stack([dS0, dS1], axis=1)
+    R = sigma_mu[:, None, None, None] * np.eye(N) - Xa @ Sa - Xa @ dS
+    if corr is not None:
+        R = R - corr
+    return dy, dS, hermitian(R @ Si)
+
+
+def _level_sdp(
+    Mc: np.ndarray, basis: Scalings, E: np.ndarray, F: np.ndarray, x0: np.ndarray
+) -> np.ndarray:
+    """min t s.t. t I + D(x) - A(x) >= 0, D(x) >= 0, trace D(x) = N, for matrices Mc (S, N, N)
+    of bound 1 at x0 (S, K): the parameters x at the end (S, K)."""
+    S, N, _ = Mc.shape
+    n_d, n_g = basis.n_d, basis.n_g
+    K = n_d + n_g
+    MH = _adjoint(Mc)
+    eye = np.eye(N)
+    # the constraint matrices, S(y) = -sum_i y_i A_i for y = (x, t): block 0 is
+    # t I + D - A, block 1 is D
+    A0 = np.empty((S, K + 1, N, N), complex)
+    A0[:, :n_d] = -(E[None] - MH[:, None] @ E[None] @ Mc[:, None])
+    if n_g:
+        A0[:, n_d:K] = 1j * (F[None] @ Mc[:, None] - MH[:, None] @ F[None])
+    A0[:, K] = -eye
+    A0 = hermitian(A0)
+    trace = np.concatenate([basis.trace_d, np.zeros(n_g + 1)])
+    y = np.concatenate([x0, np.full((S, 1), 0.1)], axis=1)
+
+    def slacks(y: np.ndarray, rows: slice | np.ndarray = slice(None)) -> np.ndarray:
+        S0 = -np.einsum("sk,skij->sij", y, A0[rows])
+        S1 = np.einsum("sk,kij->sij", y[:, :n_d], E) - _FLOOR * eye
+        return hermitian(np.stack([S0, S1], axis=1))
+
+    Sl = slacks(y)
+    X = np.broadcast_to(eye, (S, 2, N, N)).astype(complex)
+    b = np.zeros(K + 1)
+    b[K] = -1.0
+    kkt = np.zeros((S, K + 2, K + 2))
+    kkt[:, : K + 1, K + 1] = kkt[:, K + 1, : K + 1] = trace
+    active = np.arange(S)
+    for _ in range(_IPM_STEPS):
+        Xa, Sa, A0a = X[active], Sl[active], A0[active]
+        n = active.size
+        mu = np.real(np.einsum("sbij,sbji->s", Xa, Sa)) / (2 * N)
+        go = (mu > _GAP) & (2 * N * mu > _INEXACT * np.abs(y[active, K]))
+        if not np.all(go):
+            active, Xa, Sa, A0a, mu = active[go], Xa[go], Sa[go], A0a[go], mu[go]
+            n = active.size
+            if n == 0:
+                break
+        Li, ok = _inverse_factors(np.concatenate([Xa, Sa], axis=1))
+        Si = hermitian(_adjoint(Li[:, 2:]) @ Li[:, 2:])
+        # H_ij = Re tr(A_i X A_j S^-1), both blocks
+        P0 = A0a @ Xa[:, 0:1]
+        Q0 = A0a @ Si[:, 0:1]
+        # block 1 (D >= floor) has only the D parameters, A_i = -E_i
+        P1 = E[None] @ Xa[:, 1:2]
+        Q1 = E[None] @ Si[:, 1:2]
+        H = np.real(
+            P0.reshape(n, K + 1, N * N)
+            @ np.swapaxes(Q0, 2, 3).reshape(n, K + 1, N * N).swapaxes(1, 2)
+        )
+        H[:, :n_d, :n_d] += np.real(
+            P1.reshape(n, n_d, N * N) @ np.swapaxes(Q1, 2, 3).reshape(n, n_d, N * N).swapaxes(1, 2)
+        )
+        g = np.real(np.einsum("skii->sk", Q0))
+        g[:, :n_d] -= np.real(np.einsum("skii->sk", Q1))
+        system = kkt[:n].copy()
+        system[:, : K + 1, : K + 1] = H
+        # predictor (sigma = 0)
+        parts = (system, A0a, E, Xa, Sa, Si)
+        dy, dS, dX = _direction(parts, np.broadcast_to(b, (n, K + 1)), None, np.zeros(n))
+        ap, ad = _steps(Li, ok, dX, dS)
+        mu_aff = np.real(
+            np.einsum(
+                "sbij,sbji->s", Xa + ap[:, None, None, None] * dX, Sa + ad[:, None, None, None] * dS
+            )
+        ) / (2 * N)
+        sigma = np.clip(mu_aff / mu, 0, 1) ** 3
+        corr = dX @ dS
+        # corrector: tr(A_i (sigma mu S^-1 - dXa dSa S^-1)) enters the right-hand side
+        extra0 = np.real(np.einsum("skij,sji->sk", A0a, corr[:, 0] @ Si[:, 0]))
+        extra0[:, :n_d] -= np.real(np.einsum("kij,sji->sk", E, corr[:, 1] @ Si[:, 1]))
+        rhs_y = b[None] - (sigma * mu)[:, None] * g + extra0
+        dy, dS, dX = _direction(parts, rhs_y, corr, sigma * mu)
+        ap, ad = _steps(Li, ok, dX, dS)
+        X[active] = hermitian(Xa + ap[:, None, None, None] * dX)
+        y[active] = y[active] + ad[:, None] * dy
+        Sl[active] = slacks(y[active], active)
+    return y[:, :K]
+
+
+def minimise_by_dinkelbach(
+    M: np.ndarray,
+    scalings: Scalings,
+    D0: np.ndarray,
+    G0: np.ndarray,
+    lower: np.ndarray,
+    tol: float,
+    levels: int = _LEVELS,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Optimal D-G bound (on mu squared) for M (S, N, N) from the scalings D0 > 0, G0.
+
+    Parameters
+    ----------
+    M : ndarray, shape (S, N, N)
+        The matrices.
+    scalings : Scalings
+        The structure's D and G basis.
+    D0, G0 : ndarray, shape (S, N, N)
+        The start (D0 positive definite).
+    lower : ndarray, shape (S,)
+        A lower bound on mu for each matrix (0 where none): a level at or below lower^2 ends it.
+    tol : float
+        Relative accuracy on mu: a matrix stops once a level gains less than a hundredth of it.
+    levels : int, optional
+        Limit on Dinkelbach's levels.
+
+    Returns
+    -------
+    bound, D, G : ndarray, shapes (S,), (S, N, N), (S, N, N)
+        The best bound on mu^2 reached (inf where none) and its scalings in M's coordinates.
+    """
+    S, N, _ = M.shape
+    E, F = scalings.dense_d(), scalings.dense_g()
+    n_d = scalings.n_d
+    eye = np.eye(N, dtype=complex)
+    best = np.full(S, np.inf)
+    best_D = np.broadcast_to(eye, M.shape).copy()
+    best_G = np.zeros_like(M)
+    D, G = hermitian(np.asarray(D0, complex)), hermitian(np.asarray(G0, complex))
+    active = np.arange(S)
+    previous = np.full(S, np.inf)
+    for level in range(levels + 1):
+        if active.size == 0:
+            break
+        w, U = np.linalg.eigh(D[active])
+        sane = (w[:, 0] > 1e-13 * w[:, -1]) & np.all(np.isfinite(G[active]), axis=(1, 2))
+        active, w, U = active[sane], w[sane], U[sane]
+        if active.size == 0:
+            break
+        UH = _adjoint(U)
+        R = (U * np.sqrt(w)[:, None, :]) @ UH
+        Ri = (U / np.sqrt(w)[:, None, :]) @ UH
+        Mc = R @ M[active] @ Ri
+        Gc = hermitian(Ri @ G[active] @ Ri)
+        MH = _adjoint(Mc)
+        lam = np.linalg.eigvalsh(hermitian(MH @ Mc + 1j * (Gc @ Mc - MH @ Gc)))[:, -1]
+        improved = lam < best[active]
+        best[active[improved]] = lam[improved]
+        best_D[active[improved]] = D[active][improved]
+        best_G[active[improved]] = G[active][improved]
+        # (the last pass only evaluates the last level's point)
+        done = (lam <= 0) | (previous[active] - lam <= _PROGRESS * tol * np.abs(lam))
+        done |= level == levels
+        done |= lam <= lower[active] ** 2
+        previous[active] = lam
+        keep = ~done
+        active, Mc, Gc, lam, R = active[keep], Mc[keep], Gc[keep], lam[keep], R[keep]
+        if active.size == 0:
+            break
+        # scaled to a bound of 1
+        s = np.sqrt(lam)
+        Mc = Mc / s[:, None, None]
+        x0 = np.concatenate(
+            [
+                scalings.d_coordinates(np.broadcast_to(eye, Mc.shape)),
+                scalings.g_coordinates(Gc / s[:, None, None]),
+            ],
+            axis=1,
+        )
+        x = _level_sdp(Mc, scalings, E, F, x0)
+        Dn = np.einsum("sk,kij->sij", x[:, :n_d], E)
+        Gn = np.einsum("sk,kij->sij", x[:, n_d:], F) * s[:, None, None]
+        D[active] = hermitian(R @ Dn @ R)
+        G[active] = hermitian(R @ Gn @ R)
+    return best, best_D, best_G

@@ -1,0 +1,74 @@
+"""Dinkelbach's method over the primal-dual interior-point method (flexsat.robust.gevp) on the
+full Hermitian D-G bound, against results known independently of it."""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+import pytest
+
+from flexsat.robust import block_structure, mu
+from flexsat.robust.gevp import minimise_by_dinkelbach
+from flexsat.robust.scalings import Scalings, hermitian
+
+_mu = importlib.import_module("flexsat.robust.mu")
+
+
+def _random(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    return rng.normal(size=shape) + 1j * rng.normal(size=shape)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_one_repeated_complex_scalar_gives_the_spectral_radius(seed: int) -> None:
+    """delta I_3 complex: mu(M) is the spectral radius, and so is the infimum over Hermitian
+    D > 0 of sigma_max(D^1/2 M D^-1/2) for a diagonalisable M (D^1/2 M D^-1/2 normal at
+    D = (V V^H)^-1, V the eigenvectors); numpy's eigenvalues are the reference."""
+    rng = np.random.default_rng(seed)
+    M = _random(rng, (1, 3, 3))
+    basis = Scalings(block_structure([[3, 0]], (3, 3)), hermitian=True)
+    eye = np.eye(3, dtype=complex)[None]
+    found, D, G = minimise_by_dinkelbach(M, basis, eye, np.zeros_like(M), np.zeros(1), 1e-8, 40)
+    rho = np.max(np.abs(np.linalg.eigvals(M[0])))
+    certified = _mu._certify(M, D, G, found)
+    assert np.sqrt(certified[0]) == pytest.approx(rho, rel=1e-6)
+    assert np.sqrt(certified[0]) >= rho * (1 - 1e-12)
+    assert np.all(np.linalg.eigvalsh(hermitian(D[0])) > 0)
+
+
+def test_bounds_on_the_repeated_class_are_certified_and_not_below_mu() -> None:
+    """The repeated class stack's structure (a repeated real scalar of 2 with full Hermitian G,
+    a repeated complex scalar of 2, a complex scalar): every bound certifies (mu's own re-check
+    in M's coordinates), lies at or above mu's lower bound (a perturbation's), and at or below
+    the start's; D stays Hermitian positive definite and in the structure's span."""
+    rng = np.random.default_rng(7)
+    blocks = [[-2, 0], [2, 0], [1, 1]]
+    M = _random(rng, (12, 5, 5))
+    M /= np.linalg.norm(M, axis=(1, 2))[:, None, None]
+    basis = Scalings(block_structure(blocks, (5, 5)), hermitian=True)
+    eye = np.broadcast_to(np.eye(5, dtype=complex), M.shape).copy()
+    found, D, G = minimise_by_dinkelbach(M, basis, eye, np.zeros_like(M), np.zeros(12), 1e-4)
+    certified = _mu._certify(M, D, G, found)
+    assert np.all(np.isfinite(certified))
+    reference = mu(M, blocks)
+    upper = np.sqrt(certified)
+    assert np.all(upper >= reference.lower * (1 - 1e-9))
+    assert np.all(upper <= np.linalg.norm(M, 2, axis=(1, 2)) * (1 + 1e-9))
+    # within a few per cent of mu's final upper bound after the default 4 levels
+    assert np.all(upper <= reference.upper * 1.05)
+    assert np.all(np.linalg.eigvalsh(hermitian(D))[:, 0] > 0)
+    assert np.allclose(basis.d_matrix(basis.d_coordinates(D)), D, atol=1e-12)
+    assert np.allclose(basis.g_matrix(basis.g_coordinates(G)), G, atol=1e-12)
+
+
+def test_mu_with_full_scalings_is_no_looser_than_the_diagonal_bound() -> None:
+    """mu's full Hermitian bound (Dinkelbach's rows and the stages after) on the repeated
+    class structure is at most the diagonal layout's (full scalings contain the diagonal ones)
+    and at least its own lower bound."""
+    rng = np.random.default_rng(3)
+    blocks = [[-2, 0], [2, 0], [1, 1]]
+    M = _random(rng, (20, 5, 5))
+    full = mu(M, blocks)
+    diagonal = mu(M, blocks, scalings="diagonal")
+    assert np.all(full.upper <= diagonal.upper * (1 + 1e-6))
+    assert np.all(full.lower <= full.upper)
