@@ -4,6 +4,8 @@ bounds on both paths."""
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 from scipy.linalg import eigh
@@ -152,6 +154,8 @@ def test_mu_on_the_entries_path_matches_the_dense_path(monkeypatch):
         return original(self, *args)
 
     monkeypatch.setattr(centres._EntryTerms, "terms", counted)
+    # (the centres only: Dinkelbach's method, which settles these rows before them, is off)
+    monkeypatch.setattr(importlib.import_module("flexsat.robust.mu"), "_DINKELBACH_SIZE", 0)
     bounds = {}
     for name, above in (("dense", np.inf), ("entries", 0.0)):
         monkeypatch.setattr(centres, "_SPARSE_ABOVE", above)

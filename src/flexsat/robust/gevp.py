@@ -80,6 +80,20 @@ def _steps(
     return np.minimum(1.0, _STEP * primal), np.minimum(1.0, _STEP * dual)
 
 
+def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve each system A x = b (n, k, k), (n, k); NaN where A is singular."""
+    try:
+        return np.linalg.solve(A, b[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        out = np.full(b.shape, np.nan)
+        for i in range(len(A)):
+            try:
+                out[i] = np.linalg.solve(A[i], b[i])
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
 def _direction(
     parts: tuple[np.ndarray, ...],
     rhs_y: np.ndarray,
@@ -93,8 +107,9 @@ def _direction(
     n, K1 = rhs_y.shape
     N = Xa.shape[-1]
     rhs = np.concatenate([rhs_y, np.zeros((n, 1))], axis=1)
-    sol = np.linalg.solve(system, rhs[..., None])[..., 0]
-    dy = sol[:, :K1]
+    sol = _solve(system, rhs)
+    # a singular system (rounding at a degenerate point) makes no step there
+    dy = np.where(np.isfinite(sol[:, :K1]), sol[:, :K1], 0.0)
     dS0 = -np.einsum("sk,skij->sij", dy, A0a)
     dS1 = np.einsum("sk,kij->sij", dy[:, : E.shape[0]], E)
     dS = np.stack([dS0, dS1], axis=1)
