@@ -245,12 +245,19 @@ def test_neighbour_polish_of_the_certificates_is_right_and_tighter(monkeypatch):
     optimum: the margin with each point's bound also tried with its neighbours' certificates is
     tighter than without (measured: lower bound 0.03488 against 0.02191, upper 0.03492 for
     both, so the gap falls from 37 % to 0.1 %), and it is right: every closed loop of the box of
-    that size is stable (a grid of the two parameters, vertices included)."""
+    that size is stable (a grid of the two parameters, vertices included). The solves that stop
+    above the optimum are those of mu without Dinkelbach's method (robust.gevp), which is off
+    for that comparison; with it (the default) the margin without the polish is as tight."""
+    import importlib
+
     from flexsat.robust import margin as margin_module
 
     rng = np.random.default_rng(12)
     system = _random_loop(rng, 3, 5)
     blocks = [[-3, 0], [-2, 0]]
+    default = robust_stability_margin(system, blocks)
+    _assert_verified(default, system)
+    monkeypatch.setattr(importlib.import_module("flexsat.robust.mu"), "_DINKELBACH_SIZE", 0)
     polished = robust_stability_margin(system, blocks)
     _assert_verified(polished, system)
     monkeypatch.setattr(margin_module._Sweep, "_polish", lambda self, passes=8: None)
@@ -258,6 +265,11 @@ def test_neighbour_polish_of_the_certificates_is_right_and_tighter(monkeypatch):
     lower, upper = polished.margin_bounds
     assert lower >= 1.3 * plain.margin_bounds[0]
     assert upper == pytest.approx(plain.margin_bounds[1]) and polished.gap <= 1e-2
+    assert default.margin_bounds[0] >= lower * (1 - 1e-6) and default.gap <= 1e-2
+    monkeypatch.undo()
+    monkeypatch.setattr(margin_module._Sweep, "_polish", lambda self, passes=8: None)
+    unpolished = robust_stability_margin(system, blocks)
+    assert unpolished.margin_bounds[0] >= lower * (1 - 1e-6) and unpolished.gap <= 1e-2
     axis = np.linspace(-1.0, 1.0, 11)
     grid = np.array(np.meshgrid(axis, axis)).reshape(2, -1).T * lower * (1 - 1e-9)
     deltas = [np.diag(np.r_[np.full(3, a), np.full(2, b)]) for a, b in grid]
