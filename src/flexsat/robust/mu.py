@@ -23,15 +23,21 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
    perturbation read off the optimum's eigenvector meets it (then the bound is mu). With
    diagonal scalings, the kink rows that a first SQP round leaves unsettled get the cheap
    lower bound (power iteration, then the ascent over real parameters) before the dearer
-   rounds, and stop where the bound is within tol / 2 of it.
+   rounds, and stop where the bound is within tol / 2 of it. With full Hermitian scalings
+   (small structures: K^2 N^2 <= 1e5), the rows Newton's method leaves go first to Dinkelbach's
+   method over a primal-dual interior-point method (:mod:`flexsat.robust.gevp`), which does
+   not stall at kinks or clusters; those it brings within 1e-5 of their lower bound are done,
+   the others go on to the smoothing continuation from Newton's point as before (its point
+   stays a candidate).
 2. The method of centres (:mod:`flexsat.robust.centres`) for the entries left without either,
    started from Newton's best point and, where that leaves a gap to the lower bound, from the
    Osborne balancing. The lower bounds of those entries are computed first, so that the
    centres stop where they meet them and drop a point whose bound falls below them.
 3. The bound returned is the smallest of the candidates (sigma_max(M) with D = I, Osborne
-   balancing, Newton's method, the method of centres), each re-checked against its own D and G
-   from scratch: the largest eigenvalue of the balanced pencil plus a bound on its rounding
-   error. sigma_max(M) is always among them, so the bound is finite for every finite M.
+   balancing, Newton's method, Dinkelbach's method, the method of centres), each re-checked
+   against its own D and G from scratch: the largest eigenvalue of the balanced pencil plus a
+   bound on its rounding error. sigma_max(M) is always among them, so the bound is finite for
+   every finite M.
 
 Lower bound: the perturbation read off the bound's top eigenvector (or the best combination of
 the top pair), and the power iteration of :mod:`flexsat.robust.lower`, started there; with real
