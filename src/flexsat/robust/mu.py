@@ -23,15 +23,21 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
    perturbation read off the optimum's eigenvector meets it (then the bound is mu). With
    diagonal scalings, the kink rows that a first SQP round leaves unsettled get the cheap
    lower bound (power iteration, then the ascent over real parameters) before the dearer
-   rounds, and stop where the bound is within tol / 2 of it.
+   rounds, and stop where the bound is within tol / 2 of it. With full Hermitian scalings
+   (small structures: K^2 N^2 <= 1e5), the rows Newton's method leaves go first to Dinkelbach's
+   method over a primal-dual interior-point method (:mod:`flexsat.robust.gevp`), which does
+   not stall at kinks or clusters; those it brings within 1e-5 of their lower bound are done,
+   the others go on to the smoothing continuation from Newton's point as before (its point
+   stays a candidate).
 2. The method of centres (:mod:`flexsat.robust.centres`) for the entries left without either,
    started from Newton's best point and, where that leaves a gap to the lower bound, from the
    Osborne balancing. The lower bounds of those entries are computed first, so that the
    centres stop where they meet them and drop a point whose bound falls below them.
 3. The bound returned is the smallest of the candidates (sigma_max(M) with D = I, Osborne
-   balancing, Newton's method, the method of centres), each re-checked against its own D and G
-   from scratch: the largest eigenvalue of the balanced pencil plus a bound on its rounding
-   error. sigma_max(M) is always among them, so the bound is finite for every finite M.
+   balancing, Newton's method, Dinkelbach's method, the method of centres), each re-checked
+   against its own D and G from scratch: the largest eigenvalue of the balanced pencil plus a
+   bound on its rounding error. sigma_max(M) is always among them, so the bound is finite for
+   every finite M.
 
 Lower bound: the perturbation read off the bound's top eigenvector (or the best combination of
 the top pair), and the power iteration of :mod:`flexsat.robust.lower`, started there; with real
@@ -52,6 +58,7 @@ from threadpoolctl import ThreadpoolController
 
 from flexsat.robust.blocks import BlockStructure, block_structure
 from flexsat.robust.centres import minimise_by_centres
+from flexsat.robust.gevp import minimise_by_dinkelbach
 from flexsat.robust.kinks import cluster_multiplier, minimise_cluster, proved
 from flexsat.robust.lower import ascend, lower_bound
 from flexsat.robust.newton import (
@@ -82,6 +89,9 @@ _COARSE = 8
 _COARSE_STEPS = 12
 # relative separation of the top two eigenvalues below which the optimum is taken for a kink
 _KINK = 1e-2
+# Newton's kink test where the diagonal layout is the final one (no full Hermitian solve after
+# it): closer, so fewer rows stop at a near kink and need the cluster stage and a second solve
+_KINK_FINAL = 5e-3
 # sequential quadratic programming at kinks: rounds, steps and the step / spread at which it
 # has converged; the relative separation below which Newton's method without the kink test stops
 _KINK_ROUNDS = 2
@@ -122,6 +132,11 @@ _STOPPED_GAP = 0.05
 # or / (1 - _REAL_LOOSE tol) where that fails (a candidate found to ~1e-8 only: a double root)
 _REAL_MARGIN = 1e-9
 _REAL_LOOSE = 0.1
+# full Hermitian scalings: the rows that Dinkelbach's method (robust.gevp) brings within this
+# (relative, on mu) of their lower bound skip the smoothing and the method of centres (so that
+# no bound ends looser than those stages would make it by more than this)
+_DINKELBACH_GAP = 1e-5
+_DINKELBACH_SIZE = 100_000
 
 
 @dataclass(frozen=True)
@@ -756,6 +771,44 @@ def _bounds(
             refined[todo] = True
         return lower[rows]
 
+    # Dinkelbach's method where its dense Newton systems are small (K^2 N^2 products per matrix
+    # and iteration: a drive angle's 8 x 8 repeated block, K = 136, is left to the stages after)
+    dinkelbach = (basis.n_d + basis.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE
+
+    def by_dinkelbach(rows: np.ndarray, at: Frame) -> np.ndarray:
+        """Dinkelbach's method on the full Hermitian bound of some rows from their frame
+        ``at``: its point joins the candidates, and the rows it settles (certified within
+        _DINKELBACH_GAP of a lower bound, or at the limit) take it and are done; returns which
+        of ``rows`` are left (their frames, bounds and lower bounds untouched: the stages after
+        start from where they did without it)."""
+        low, low_delta, _ = _power_iteration(
+            Ms[rows], structure, d_osborne[rows], 2, start=vector[rows]
+        )
+        gain = low > lower[rows]
+        low, low_delta = (
+            np.where(gain, low, lower[rows]),
+            np.where(gain[:, None, None], low_delta, delta[rows]),
+        )
+        found, D, G = minimise_by_dinkelbach(Ms[rows], basis, *at.matrices(), low, tol)
+        proof = _certify(Ms[rows], D, G, found)
+        D_all, G_all = identity.copy(), np.zeros_like(Ms)
+        D_all[rows], G_all[rows] = D, G
+        claimed = np.full(S, np.inf)
+        claimed[rows] = found
+        candidates.append((D_all, G_all, claimed))
+        reached = np.sqrt(np.maximum(proof, 0.0))
+        with np.errstate(invalid="ignore"):
+            done = (proof < bound[rows]) & (
+                (reached - low <= _DINKELBACH_GAP * reached) | (proof <= cap[rows])
+            )
+        take = rows[done]
+        if take.size:
+            frame.put(take, frame_from(D[done], G[done], basis))
+            bound[take] = proof[done]
+            lower[take], delta[take] = low[done], low_delta[done]
+            stopped[take[proof[done] <= cap[take]]] = True
+        return ~done
+
     def solve(layout: Scalings, rows: np.ndarray, start: Frame) -> None:
         """Newton's method, then the kink stage where needed, on some rows from ``start``
         (their frame), keeping what improves on the current bound."""
@@ -766,6 +819,9 @@ def _bounds(
                 keep = np.isin(rows, open_rows())
                 keep &= ~trusted[rows] & np.isfinite(bound[rows]) & (bound[rows] > 0)
                 rows, local = rows[keep], local.take(np.flatnonzero(keep))
+                if dinkelbach and not layout.diagonal and rows.size:
+                    keep = by_dinkelbach(rows, local)
+                    rows, local = rows[keep], local.take(np.flatnonzero(keep))
             if rows.size == 0:
                 return
             if stage is _cluster_stage:
@@ -777,7 +833,10 @@ def _bounds(
                     Ms[rows], layout, local, tol, steps, meet
                 )
             else:
-                found, found_bound, settled, found_eig = stage(Ms[rows], layout, local, tol, steps)
+                kink = _KINK_FINAL if basis.diagonal else _KINK
+                found, found_bound, settled, found_eig = stage(
+                    Ms[rows], layout, local, tol, steps, kink
+                )
             local = found
             better = found_bound <= bound[rows]
             take = rows[better]
@@ -904,11 +963,12 @@ def _decrement(tol: float) -> float:
 
 
 def _newton_stage(
-    Ms: np.ndarray, basis: Scalings, start: Frame, tol: float, steps: int
+    Ms: np.ndarray, basis: Scalings, start: Frame, tol: float, steps: int, kink: float = _KINK
 ) -> tuple[Frame, np.ndarray, np.ndarray, Eigen]:
-    """Newton's method on the bound, stopping at kinks: the point, its certified bound on mu^2,
-    whether its optimality conditions hold (within ``tol``) and the eigen-decomposition there."""
-    result = minimise_bound(Ms, basis, start, _decrement(tol), steps, _KINK)
+    """Newton's method on the bound, stopping at kinks (top two eigenvalues closer than
+    ``kink`` times the top one): the point, its certified bound on mu^2, whether its optimality
+    conditions hold (within ``tol``) and the eigen-decomposition there."""
+    result = minimise_bound(Ms, basis, start, _decrement(tol), steps, kink)
     settled = result.converged.copy()
     # where it stopped short of its own test (at a kink, or near an optimum approached only as a
     # block's D -> 0), the dual test may show the point optimal already
