@@ -30,7 +30,10 @@ for omega over [0, inf] (or the limits given). :func:`robust_stability_margin` r
   algorithm), and the sign between them is tested at interior points. Frequencies are added in
   the gaps the certificates leave (and beta raised to what is found there) until the intervals
   cover the whole range, infinity included. This is the guarantee: no frequency is trusted to
-  a grid.
+  a grid. For two real parameters (of any repetition), where the D-G bound can be far above
+  mu, the square of parameters just below the destabilising perturbation's size is proved
+  free of destabilising values over whole frequency intervals instead
+  (:mod:`flexsat.robust.paircert`), and the lower bound is then its size.
 
 General code: nothing here knows where the loop comes from.
 """
@@ -50,6 +53,8 @@ from flexsat.robust.crossings import real_scalar_crossings
 from flexsat.robust.lft import closed_loop_matrix
 from flexsat.robust.lower import exact_lower_bound
 from flexsat.robust.mu import MuBounds, mu
+from flexsat.robust.paircert import certify_pair_margin
+from flexsat.robust.realpair import MAX_SIZE as _PAIR_MAX_SIZE
 from flexsat.robust.scalings import hermitian
 from flexsat.robust.sweep import neighbour_polish
 
@@ -290,7 +295,50 @@ def robust_stability_margin(
             f"internal inconsistency: a destabilising perturbation of size {best.size:.10g} "
             f"below the certified margin {certified:.10g} (please report)"
         )
+    raised = _pair_certificate(loop, sweep, best, beta, rtol, (low, high))
+    if raised is not None:
+        beta = raised
     return _result(loop, sweep, beta, best, (low, high))
+
+
+def _pair_certificate(
+    loop: _Loop,
+    sweep: _Sweep,
+    best: _Destabiliser | None,
+    beta: float,
+    rtol: float,
+    limits: tuple[float, float],
+) -> float | None:
+    """For two real parameters (of any repetition) where the D-G certificates leave a gap: a
+    lower peak bound 1 / k, k just below the destabilising perturbation's size (1 - rtol, then
+    1 - 10 rtol, 1 - 100 rtol of it), proved by :func:`flexsat.robust.paircert.
+    certify_pair_margin` free of zeros at every frequency of the range; the grid's bounds
+    become mu's exact ones there. None where it does not apply or nothing is proved."""
+    blocks = loop.structure.blocks
+    if (
+        best is None
+        or not loop.modal
+        or len(blocks) != 2
+        or any(b.kind != "real" for b in blocks)
+        or loop.structure.size > _PAIR_MAX_SIZE
+    ):
+        return None
+    certified = np.inf if beta == 0 else 1 / beta
+    if best.size <= certified * (1 + 2 * rtol):
+        return None
+    residues = np.einsum("ik,kj->kij", loop.Cf, loop.Bf)
+    sizes = (blocks[0].size, blocks[1].size)
+    for fraction in (rtol, 10 * rtol, 100 * rtol):
+        size = best.size * (1 - fraction)
+        if size <= certified:
+            return None
+        proof = certify_pair_margin(loop.Af, residues, loop.Dp, sizes, size, limits, sweep.omega)
+        if proof.proved:
+            exact = mu(sweep.M, loop.blocks)
+            sweep.upper = np.minimum(sweep.upper, exact.upper)
+            sweep.lower = np.minimum(np.maximum(sweep.lower, exact.lower), sweep.upper)
+            return 1 / size
+    return None
 
 
 # ---------------------------------------------------------------------------------------------

@@ -54,7 +54,7 @@ _PIECES = 2
 _PIECE_DEPTH = 6
 # intervals halved at most this often, and processed at most this many in all
 _INTERVAL_DEPTH = 40
-_BUDGET = 20000
+_BUDGET = 3000
 # the last finite frequency covered directly, in units of the largest pole's modulus
 _FAR = 16.0
 
@@ -158,9 +158,9 @@ def certify_pair_margin(
     depth = np.zeros(lo.size, dtype=int)
     done = pieces = 0
     while lo.size:
-        done += lo.size
-        if done > budget or np.any(depth > _INTERVAL_DEPTH):
+        if done + lo.size > budget or np.any(depth > _INTERVAL_DEPTH):
             return PairCertificate(False, float(size), done, pieces)
+        done += lo.size
         ok, used = _prove_intervals(model, lo, hi, kind, float(size))
         pieces += used
         lo, hi, kind, depth = lo[~ok], hi[~ok], kind[~ok], depth[~ok] + 1
