@@ -247,7 +247,8 @@ def test_neighbour_polish_of_the_certificates_is_right_and_tighter(monkeypatch):
     both, so the gap falls from 37 % to 0.1 %), and it is right: every closed loop of the box of
     that size is stable (a grid of the two parameters, vertices included). The solves that stop
     above the optimum are those of mu without Dinkelbach's method (robust.gevp), which is off
-    for that comparison; with it (the default) the margin without the polish is as tight."""
+    for that comparison, and so is the certificate over frequency intervals for two real
+    parameters (robust.paircert); with both (the default) the margin is as tight."""
     import importlib
 
     from flexsat.robust import margin as margin_module
@@ -258,6 +259,9 @@ def test_neighbour_polish_of_the_certificates_is_right_and_tighter(monkeypatch):
     default = robust_stability_margin(system, blocks)
     _assert_verified(default, system)
     monkeypatch.setattr(importlib.import_module("flexsat.robust.mu"), "_DINKELBACH_SIZE", 0)
+    # the D-G certificates alone (two real parameters: paircert would prove the margin without
+    # them, on both sides of the comparison)
+    monkeypatch.setattr(margin_module, "_pair_certificate", lambda *args: None)
     polished = robust_stability_margin(system, blocks)
     _assert_verified(polished, system)
     monkeypatch.setattr(margin_module._Sweep, "_polish", lambda self, passes=8: None)
