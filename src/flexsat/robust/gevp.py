@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexsat.robust.centres import _solve
 from flexsat.robust.scalings import Scalings, hermitian
 
 __all__ = ["minimise_by_dinkelbach"]
@@ -78,20 +79,6 @@ def _steps(
     alpha = np.where(ok, alpha, 0.0)
     primal, dual = np.min(alpha[:, :b], axis=1), np.min(alpha[:, b:], axis=1)
     return np.minimum(1.0, _STEP * primal), np.minimum(1.0, _STEP * dual)
-
-
-def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve each system A x = b (n, k, k), (n, k); NaN where A is singular."""
-    try:
-        return np.linalg.solve(A, b[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        out = np.full(b.shape, np.nan)
-        for i in range(len(A)):
-            try:
-                out[i] = np.linalg.solve(A[i], b[i])
-            except np.linalg.LinAlgError:
-                pass
-        return out
 
 
 def _direction(
