@@ -273,27 +273,11 @@ def _partials(coef: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return fx, fy
 
 
-def _resultant_roots(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """The roots t of the resultant in y of P(t, y) and Q(t, y) (coefficients (a, b), t on the
-    first axis): the eigenvalues of the linearised Sylvester matrix polynomial, finite ones."""
-    m = _degree(P, 1)
-    n = _degree(Q, 1)
-    if m < 1 or n < 0 or m + n == 0:
-        return np.zeros(0, complex)
-    d = max(P.shape[0], Q.shape[0]) - 1
-    size = m + n
-    # Sylvester matrix polynomial: rows of P's coefficients (highest degree in y first), shifted
-    syl = np.zeros((d + 1, size, size), complex)
-    for row in range(n):
-        for j in range(m + 1):
-            syl[: P.shape[0], row, row + m - j] = P[:, j]
-    for row in range(m):
-        for j in range(n + 1):
-            syl[: Q.shape[0], n + row, row + n - j] = Q[:, j]
-    while d > 0 and not np.any(syl[d]):
-        d -= 1
-    if d == 0:
-        return np.zeros(0, complex)
+def _pencil_roots(syl: np.ndarray) -> np.ndarray:
+    """The finite eigenvalues t of the matrix polynomial sum_k syl[k] t^k (syl (d + 1, n, n),
+    d >= 1), by the QZ algorithm on its block companion pencil (the leading coefficient may be
+    singular: its infinite eigenvalues are dropped)."""
+    d, size = syl.shape[0] - 1, syl.shape[1]
     A = np.zeros((d * size, d * size), complex)
     B = np.eye(d * size, dtype=complex)
     A[: (d - 1) * size, size:] = np.eye((d - 1) * size)
@@ -306,13 +290,6 @@ def _resultant_roots(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
         return np.zeros(0, complex)
     finite = np.abs(beta) > 1e-12 * np.abs(alpha)
     return alpha[finite] / beta[finite]
-
-
-def _degree(P: np.ndarray, axis: int) -> int:
-    """The degree of P (coefficients (a, b)) along ``axis`` (-1 for the zero polynomial)."""
-    nonzero = np.any(P != 0, axis=1 - axis)
-    where = np.flatnonzero(nonzero)
-    return int(where[-1]) if where.size else -1
 
 
 def _roots(p: np.ndarray) -> np.ndarray:
@@ -328,9 +305,9 @@ def _candidates(M: np.ndarray, sizes: tuple[int, int], coef: np.ndarray) -> np.n
 
     Vectorised over the stack: the resultants' eigenvalues of every matrix whose degrees are
     the same are found together (:func:`_resultant_roots_batch`), and so are the roots in the
-    free variable, the corners, the polishing and the verification; where the stack shares
-    nothing (degrees that differ, a leading coefficient too small to divide by) the matrices
-    go one at a time through :func:`_resultant_roots` and :func:`_roots`."""
+    free variable, the corners, the polishing and the verification; where a leading
+    coefficient is too small to divide by, those matrices go one at a time through
+    :func:`_pencil_roots` and :func:`_roots`."""
     S = coef.shape[0]
     fx, fy = _partials(coef)
     owners, xs, ys = [], [], []
@@ -414,17 +391,18 @@ def _degrees(P: np.ndarray, axis: int) -> np.ndarray:
 
 
 def _resultant_roots_batch(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_resultant_roots` of each pair (P[s], Q[s]), flat: (owner, root).
+    """The roots t of the resultant in y of P(t, y) and Q(t, y) for each pair (P[s], Q[s])
+    (coefficients (S, a, b), t on the first axis), flat: (owner, root). They are the finite
+    eigenvalues of the linearised Sylvester matrix polynomial.
 
-    Matrices with the same degrees share one linearised Sylvester matrix polynomial shape;
-    where its leading matrix coefficient is well conditioned, the pencil is the standard
-    eigenproblem of its block companion matrix, solved for all of them in one call; the
-    others go through the QZ algorithm one at a time."""
+    Matrices with the same degrees share one Sylvester matrix polynomial shape; where its
+    leading matrix coefficient is well conditioned, the pencil is the standard eigenproblem of
+    its block companion matrix, solved for all of them in one call; the others go through the
+    QZ algorithm one at a time (:func:`_pencil_roots`)."""
     m, n = _degrees(P, 2), _degrees(Q, 2)
     owners, roots = [], []
     valid = (m >= 1) & (n >= 0)
     keys = np.stack([m, n], axis=1)
-    single = []
     for key in np.unique(keys[valid], axis=0):
         mk, nk = int(key[0]), int(key[1])
         rows = np.flatnonzero(valid & (m == mk) & (n == nk))
@@ -449,7 +427,10 @@ def _resultant_roots_batch(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np
             with np.errstate(all="ignore"):
                 cond = np.linalg.cond(lead)
             good = np.isfinite(cond) & (cond < _LEADING_COND)
-            single.extend(part[~good].tolist())
+            for k in np.flatnonzero(~good):
+                ev = _pencil_roots(sub[k])
+                owners.append(np.full(ev.size, part[k]))
+                roots.append(ev)
             if not np.any(good):
                 continue
             sub = sub[good]
@@ -465,10 +446,6 @@ def _resultant_roots_batch(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np
             ev = np.linalg.eigvals(C)
             owners.append(np.repeat(part[good], ev.shape[1]))
             roots.append(ev.ravel())
-    for s in single:
-        ev = _resultant_roots(P[s], Q[s])
-        owners.append(np.full(ev.size, s))
-        roots.append(ev)
     if not owners:
         return np.zeros(0, dtype=int), np.zeros(0, complex)
     owner, root = np.concatenate(owners), np.concatenate(roots)
