@@ -510,10 +510,6 @@ def second_order(eig: Eigen, scalings: Scalings, cols: np.ndarray, Y: np.ndarray
     return 0.5 * (H + np.swapaxes(H, 1, 2))
 
 
-def _adjoint(X: np.ndarray) -> np.ndarray:
-    return np.conj(np.swapaxes(X, -1, -2))
-
-
 def gram(X: np.ndarray, Z: np.ndarray) -> np.ndarray:
     """sum over the trailing axes of conj(X_k...) Z_l... for X, Z (S, K, ...): (S, K, L), one
     batched matrix product (einsum with three operands is many times slower).
