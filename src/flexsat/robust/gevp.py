@@ -21,6 +21,14 @@ any size at the top is as easy as a simple eigenvalue. Each SDP is solved by the
 primal-dual path-following method with Mehrotra's predictor-corrector, batched: one
 (K + 2) x (K + 2) Newton system per matrix and iteration, solved together.
 
+After the levels, :func:`final_level` solves one more level just below the bound reached with
+no trust region (D >= 1e-4 times the current D): where the optimum lies lower (approached as a
+block of D tends to singular) its minimiser is a better point; where it does not, the SDP's
+multiplier of t I + level D - A >= 0 is a dual point near the optimum's, which
+:func:`flexsat.robust.dgdual.dual_lower_bound` turns into a verified lower bound on the D-G
+optimum (the iterates of the interior-point method are all tried: their dual points drift off
+the G conditions once the Newton systems become ill-conditioned).
+
 Every point returned is a candidate only: the caller certifies its bound in M's coordinates.
 """
 
@@ -31,7 +39,7 @@ import numpy as np
 from flexsat.robust.centres import _solve
 from flexsat.robust.scalings import Scalings, hermitian
 
-__all__ = ["minimise_by_dinkelbach"]
+__all__ = ["final_level", "minimise_by_dinkelbach"]
 
 # interior-point iterations per level, Dinkelbach levels, the step's fraction of the way to the
 # boundary, and the duality gap (relative to the level, which is 1 in the scaled coordinates)
@@ -48,6 +56,12 @@ _INEXACT = 0.3
 _FLOOR = 0.1
 # a level that lowers the bound by less than this times tol ends the iteration (converged)
 _PROGRESS = 0.01
+# corrections of a level's dual point onto the G conditions
+_PROJECTIONS = 2
+# the iterates of a level's SDP whose dual points are returned (the first ones are far from
+# feasible, the last ones can have lost feasibility again in the rounding of the Newton
+# systems' solution near the optimum)
+_SNAPSHOTS = (6, 13)
 
 
 def _adjoint(X: np.ndarray) -> np.ndarray:
@@ -107,10 +121,19 @@ def _direction(
 
 
 def _level_sdp(
-    Mc: np.ndarray, basis: Scalings, E: np.ndarray, F: np.ndarray, x0: np.ndarray
-) -> np.ndarray:
-    """min t s.t. t I + D(x) - A(x) >= 0, D(x) >= 0, trace D(x) = N, for matrices Mc (S, N, N)
-    of bound 1 at x0 (S, K): the parameters x at the end (S, K)."""
+    Mc: np.ndarray,
+    basis: Scalings,
+    E: np.ndarray,
+    F: np.ndarray,
+    x0: np.ndarray,
+    floor: float = _FLOOR,
+    inexact: float = _INEXACT,
+    snapshots: list[np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """min t s.t. t I + D(x) - A(x) >= 0, D(x) >= floor I, trace D(x) = N, for matrices Mc
+    (S, N, N) of bound about 1 at x0 (S, K), solved until the duality gap is below ``inexact``
+    times |t|: the parameters x at the end (S, K), and the multiplier W (S, N, N) of the first
+    constraint (a dual point: W >= 0, trace W = 1, W orthogonal to the G directions)."""
     S, N, _ = Mc.shape
     n_d, n_g = basis.n_d, basis.n_g
     K = n_d + n_g
@@ -129,7 +152,7 @@ def _level_sdp(
 
     def slacks(y: np.ndarray, rows: slice | np.ndarray = slice(None)) -> np.ndarray:
         S0 = -np.einsum("sk,skij->sij", y, A0[rows])
-        S1 = np.einsum("sk,kij->sij", y[:, :n_d], E) - _FLOOR * eye
+        S1 = np.einsum("sk,kij->sij", y[:, :n_d], E) - floor * eye
         return hermitian(np.stack([S0, S1], axis=1))
 
     Sl = slacks(y)
@@ -143,7 +166,7 @@ def _level_sdp(
         Xa, Sa, A0a = X[active], Sl[active], A0[active]
         n = active.size
         mu = np.real(np.einsum("sbij,sbji->s", Xa, Sa)) / (2 * N)
-        go = (mu > _GAP) & (2 * N * mu > _INEXACT * np.abs(y[active, K]))
+        go = (mu > _GAP) & (2 * N * mu > inexact * np.abs(y[active, K]))
         if not np.all(go):
             active, Xa, Sa, A0a, mu = active[go], Xa[go], Sa[go], A0a[go], mu[go]
             n = active.size
@@ -188,7 +211,9 @@ def _level_sdp(
         X[active] = hermitian(Xa + ap[:, None, None, None] * dX)
         y[active] = y[active] + ad[:, None] * dy
         Sl[active] = slacks(y[active], active)
-    return y[:, :K]
+        if snapshots is not None:
+            snapshots.append(X[:, 0].copy())
+    return y[:, :K], X[:, 0]
 
 
 def minimise_by_dinkelbach(
@@ -270,9 +295,127 @@ def minimise_by_dinkelbach(
             ],
             axis=1,
         )
-        x = _level_sdp(Mc, scalings, E, F, x0)
+        x, _ = _level_sdp(Mc, scalings, E, F, x0)
         Dn = np.einsum("sk,kij->sij", x[:, :n_d], E)
         Gn = np.einsum("sk,kij->sij", x[:, n_d:], F) * s[:, None, None]
         D[active] = hermitian(R @ Dn @ R)
         G[active] = hermitian(R @ Gn @ R)
     return best, best_D, best_G
+
+
+def final_level(
+    M: np.ndarray,
+    scalings: Scalings,
+    D: np.ndarray,
+    G: np.ndarray,
+    level: np.ndarray,
+    floor: float = 1e-4,
+    inexact: float = 0.05,
+) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
+    """One level of the D-G bound of M (S, N, N) at ``level`` (S,) on mu^2, from the scalings
+    D > 0, G (S, N, N) of a bound near it, with no trust region: a better point or dual ones.
+
+    In the coordinates where D is I, the SDP min { t : t I + level D - A(D, G) >= 0,
+    D >= floor I, trace D = N } has t > 0 where the level is below the D-G optimum. Its
+    minimiser is a candidate (a bound below the level where t < 0), and the multiplier W of its
+    first constraint at the interior-point iterates (``_SNAPSHOTS``), each put on the G
+    conditions there (where they are well conditioned) and mapped back to M's coordinates, are
+    candidates for :func:`flexsat.robust.dgdual.dual_lower_bound` (which verifies them).
+
+    Parameters
+    ----------
+    M : ndarray, shape (S, N, N)
+        The matrices.
+    scalings : Scalings
+        The structure's D and G basis.
+    D, G : ndarray, shape (S, N, N)
+        The scalings of a bound near the level (D positive definite).
+    level : ndarray, shape (S,)
+        The level on mu^2.
+    floor : float, optional
+        D >= floor times the given D.
+    inexact : float, optional
+        The SDP stops at a duality gap below this times |t|.
+
+    Returns
+    -------
+    duals : list of ndarray, shape (S, N, N)
+        Dual matrices (trace 1; the identity / N where D is not usable).
+    D, G : ndarray, shape (S, N, N)
+        The minimiser's scalings in M's coordinates (the identity and 0 where none).
+    claimed : ndarray, shape (S,)
+        The bound on mu^2 the minimiser claims (inf where none), to be certified.
+    """
+    S, N, _ = M.shape
+    E, F = scalings.dense_d(), scalings.dense_g()
+    eye = np.eye(N, dtype=complex)
+    W = np.broadcast_to(eye / N, M.shape).copy()
+    D_out, G_out = np.broadcast_to(eye, M.shape).copy(), np.zeros_like(M, dtype=complex)
+    claimed = np.full(S, np.inf)
+    w, U = np.linalg.eigh(hermitian(np.asarray(D, complex)))
+    good = (w[:, 0] > 1e-13 * w[:, -1]) & np.all(np.isfinite(G), axis=(1, 2))
+    good &= np.isfinite(level) & (level > 0)
+    rows = np.flatnonzero(good)
+    if rows.size == 0:
+        return [W], D_out, G_out, claimed
+    w, U = w[rows], U[rows]
+    UH = _adjoint(U)
+    R = (U * np.sqrt(w)[:, None, :]) @ UH
+    Ri = (U / np.sqrt(w)[:, None, :]) @ UH
+    s = np.sqrt(level[rows])
+    Mc = R @ M[rows] @ Ri / s[:, None, None]
+    Gc = hermitian(Ri @ G[rows] @ Ri) / s[:, None, None]
+    x0 = np.concatenate(
+        [scalings.d_coordinates(np.broadcast_to(eye, Mc.shape)), scalings.g_coordinates(Gc)],
+        axis=1,
+    )
+    shots: list[np.ndarray] = []
+    x, last = _level_sdp(Mc, scalings, E, F, x0, floor=floor, inexact=inexact, snapshots=shots)
+    Ws = []
+    for Wc in shots[_SNAPSHOTS[0] : _SNAPSHOTS[1]] or [last]:
+        Wm = _dual_back(Mc, scalings, F, Ri, Wc)
+        Wfull = W.copy()
+        Wfull[rows] = Wm
+        Ws.append(Wfull)
+    Dn = np.einsum("sk,kij->sij", x[:, : scalings.n_d], E)
+    Gn = np.einsum("sk,kij->sij", x[:, scalings.n_d :], F)
+    McH = _adjoint(Mc)
+    A = hermitian(McH @ Dn @ Mc + 1j * (Gn @ Mc - McH @ Gn))
+    t = np.linalg.eigvalsh(A - Dn)[:, -1]
+    d = np.linalg.eigvalsh(hermitian(Dn))
+    with np.errstate(all="ignore"):
+        ratio = 1 + t / np.where(t < 0, d[:, -1], d[:, 0])
+    usable = np.isfinite(ratio) & (d[:, 0] > 0)
+    claimed[rows] = np.where(usable, level[rows] * np.maximum(ratio, 0.0), np.inf)
+    D_out[rows] = hermitian(R @ Dn @ R)
+    G_out[rows] = hermitian(R @ Gn @ R) * s[:, None, None]
+    return Ws, D_out, G_out, claimed
+
+
+def _dual_back(
+    Mc: np.ndarray, scalings: Scalings, F: np.ndarray, Ri: np.ndarray, Wc: np.ndarray
+) -> np.ndarray:
+    """A level's multiplier Wc (S, N, N) put on the G conditions of Mc (where they are well
+    conditioned), mapped back to M's coordinates (Ri = D^-1/2) with trace 1."""
+    S, N, _ = Mc.shape
+    Wc = hermitian(Wc)
+    if scalings.n_g:
+        McH = _adjoint(Mc)
+        H = hermitian(1j * (F[None] @ Mc[:, None] - McH[:, None] @ F[None]))
+        flat = H.reshape(S, scalings.n_g, N * N)
+        for _ in range(_PROJECTIONS):
+            # in W's own metric (steps W H_k W: W + step = W^1/2 (I + small) W^1/2 stays
+            # definite where the step is small there, whatever W's smallest eigenvalues)
+            B = Wc[:, None] @ H @ Wc[:, None]
+            gram = np.real(flat @ _adjoint(B.reshape(S, scalings.n_g, N * N)))
+            c = np.real(flat @ np.conj(Wc.reshape(S, N * N, 1)))
+            with np.errstate(all="ignore"):
+                try:
+                    step = np.linalg.solve(gram, -c)[..., 0]
+                except np.linalg.LinAlgError:
+                    step = np.zeros(c.shape[:2])
+            step = np.where(np.isfinite(step), step, 0.0)
+            Wc = hermitian(Wc + np.einsum("sk,skij->sij", step, B))
+    Wm = hermitian(Ri @ Wc @ Ri)
+    tr = np.real(np.einsum("sii->s", Wm))
+    return Wm / np.where(tr > 0, tr, 1.0)[:, None, None]

@@ -58,7 +58,8 @@ from threadpoolctl import ThreadpoolController
 
 from flexsat.robust.blocks import BlockStructure, block_structure
 from flexsat.robust.centres import minimise_by_centres
-from flexsat.robust.gevp import minimise_by_dinkelbach
+from flexsat.robust.dgdual import dual_lower_bound
+from flexsat.robust.gevp import final_level, minimise_by_dinkelbach
 from flexsat.robust.kinks import cluster_multiplier, minimise_cluster, proved
 from flexsat.robust.lower import ascend, lower_bound
 from flexsat.robust.newton import (
@@ -137,6 +138,13 @@ _REAL_LOOSE = 0.1
 # no bound ends looser than those stages would make it by more than this)
 _DINKELBACH_GAP = 1e-5
 _DINKELBACH_SIZE = 100_000
+# the level after Dinkelbach's method (robust.gevp.final_level): this far (relative, on mu)
+# below the bound reached, D >= _FINAL_FLOOR in the coordinates of the current D (no trust
+# region), its SDP solved to a duality gap of _FINAL_GAP |t| (a more accurate solve gives dual
+# points further from the G conditions: the Newton systems' rounding near the optimum)
+_FINAL_LEVEL = 3e-6
+_FINAL_FLOOR = 1e-4
+_FINAL_GAP = 0.05
 
 
 @dataclass(frozen=True)
@@ -778,7 +786,8 @@ def _bounds(
     def by_dinkelbach(rows: np.ndarray, at: Frame) -> np.ndarray:
         """Dinkelbach's method on the full Hermitian bound of some rows from their frame
         ``at``: its point joins the candidates, and the rows it settles (certified within
-        _DINKELBACH_GAP of a lower bound, or at the limit) take it and are done; returns which
+        _DINKELBACH_GAP of a lower bound, or of the D-G optimum by a dual certificate (then
+        ``trusted``), or at the limit) take it and are done; returns which
         of ``rows`` are left (their frames, bounds and lower bounds untouched: the stages after
         start from where they did without it)."""
         low, low_delta, _ = _power_iteration(
@@ -801,7 +810,46 @@ def _bounds(
             done = (proof < bound[rows]) & (
                 (reached - low <= _DINKELBACH_GAP * reached) | (proof <= cap[rows])
             )
+        # the rows left: one level just below their bound with no trust region (a better point
+        # where the optimum lies lower, often approached as a block of D tends to singular),
+        # and its dual point, whose certificate can prove the bound within _DINKELBACH_GAP of
+        # the D-G optimum (trusted: no solver after this could lower it by more)
+        optimal = np.zeros(rows.size, dtype=bool)
+        rest = np.flatnonzero(~done & np.isfinite(proof) & (proof > 0) & (proof < bound[rows]))
+        if rest.size:
+            level = proof[rest] * (1 - _FINAL_LEVEL) ** 2
+            duals, D_l, G_l, claim = final_level(
+                Ms[rows[rest]], basis, D[rest], G[rest], level, _FINAL_FLOOR, _FINAL_GAP
+            )
+            proof_l = _certify(Ms[rows[rest]], D_l, G_l, claim)
+            D_all, G_all = identity.copy(), np.zeros_like(Ms)
+            D_all[rows[rest]], G_all[rows[rest]] = D_l, G_l
+            claimed = np.full(S, np.inf)
+            claimed[rows[rest]] = claim
+            candidates.append((D_all, G_all, claimed))
+            lower_l = np.max([dual_lower_bound(Ms[rows[rest]], basis, W) for W in duals], axis=0)
+            better = proof_l < proof[rest]
+            proof[rest[better]] = proof_l[better]
+            D[rest[better]], G[rest[better]] = D_l[better], G_l[better]
+            reached = np.sqrt(np.maximum(proof, 0.0))
+            optimal[rest] = np.sqrt(lower_l) >= reached[rest] * (1 - _DINKELBACH_GAP)
+            with np.errstate(invalid="ignore"):
+                done = (proof < bound[rows]) & (
+                    (reached - low <= _DINKELBACH_GAP * reached) | (proof <= cap[rows]) | optimal
+                )
         take = rows[done]
+        proved = rows[done & optimal]
+        trusted[proved] = True
+        if proved.size:
+            # their lower bounds as the method of centres' rows have them (which they skip)
+            more, more_delta, _ = _power_iteration(
+                Ms[proved], structure, d_osborne[proved], 8, seed=1
+            )
+            i = np.flatnonzero(done & optimal)
+            gain = more > low[i]
+            low[i[gain]], low_delta[i[gain]] = more[gain], more_delta[gain]
+            if structure.has_real:
+                low[i], low_delta[i] = ascend(Ms[proved], structure, low_delta[i], low[i])
         if take.size:
             frame.put(take, frame_from(D[done], G[done], basis))
             bound[take] = proof[done]
