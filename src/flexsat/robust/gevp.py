@@ -58,9 +58,9 @@ _FLOOR = 0.1
 _PROGRESS = 0.01
 # corrections of a level's dual point onto the G conditions
 _PROJECTIONS = 2
-# the iterates of a level's SDP whose dual points are returned (the first ones are far from
-# feasible, the last ones can have lost feasibility again in the rounding of the Newton
-# systems' solution near the optimum)
+# the iterates of a level's SDP whose dual points are returned, each put back on its
+# constraints (the first ones are far from them, the last ones drift off again: the rounding of
+# the Newton systems' solution near the optimum)
 _SNAPSHOTS = (6, 13)
 
 
@@ -93,6 +93,42 @@ def _steps(
     alpha = np.where(ok, alpha, 0.0)
     primal, dual = np.min(alpha[:, :b], axis=1), np.min(alpha[:, b:], axis=1)
     return np.minimum(1.0, _STEP * primal), np.minimum(1.0, _STEP * dual)
+
+
+def _feasible(
+    A0: np.ndarray, E: np.ndarray, X: np.ndarray, b: np.ndarray, kkt: np.ndarray
+) -> np.ndarray:
+    """The first block of the level SDP's primal iterates X (S, 2, N, N) put back on their
+    constraints A(X) = b + lambda trace (lambda free), by least-change steps in X's own metric
+    (X_b + X_b (sum_i a_i A_i) X_b: definite where small there), twice: the interior-point
+    method's rounding near the optimum lets them drift off."""
+    S, K1 = A0.shape[:2]
+    n_d = E.shape[0]
+    X = X.copy()
+    for _ in range(2):
+        X0, X1 = X[:, 0], X[:, 1]
+        P0 = A0 @ X0[:, None]
+        P1 = E[None] @ X1[:, None]
+        value = np.real(np.einsum("skii->sk", P0))
+        value[:, :n_d] -= np.real(np.einsum("skii->sk", P1))
+        N = X0.shape[-1]
+        H = np.real(
+            P0.reshape(S, K1, N * N) @ np.swapaxes(P0, 2, 3).reshape(S, K1, N * N).swapaxes(1, 2)
+        )
+        H[:, :n_d, :n_d] += np.real(
+            P1.reshape(S, n_d, N * N) @ np.swapaxes(P1, 2, 3).reshape(S, n_d, N * N).swapaxes(1, 2)
+        )
+        system = kkt.copy()
+        system[:, :K1, :K1] = H
+        rhs = np.concatenate([b[None] - value, np.zeros((S, 1))], axis=1)
+        with np.errstate(all="ignore"):
+            a = _solve(system, rhs)[:, :K1]
+        a = np.where(np.all(np.isfinite(a), axis=1, keepdims=True), a, 0.0)
+        step0 = X0 @ np.einsum("sk,skij->sij", a, A0) @ X0
+        step1 = -X1 @ np.einsum("sk,kij->sij", a[:, :n_d], E) @ X1
+        X[:, 0] = hermitian(X0 + step0)
+        X[:, 1] = hermitian(X1 + step1)
+    return X[:, 0]
 
 
 def _direction(
@@ -129,6 +165,7 @@ def _level_sdp(
     floor: float = _FLOOR,
     inexact: float = _INEXACT,
     snapshots: list[np.ndarray] | None = None,
+    window: tuple[int, int] = (0, 0),
 ) -> tuple[np.ndarray, np.ndarray]:
     """min t s.t. t I + D(x) - A(x) >= 0, D(x) >= floor I, trace D(x) = N, for matrices Mc
     (S, N, N) of bound about 1 at x0 (S, K), solved until the duality gap is below ``inexact``
@@ -162,7 +199,7 @@ def _level_sdp(
     kkt = np.zeros((S, K + 2, K + 2))
     kkt[:, : K + 1, K + 1] = kkt[:, K + 1, : K + 1] = trace
     active = np.arange(S)
-    for _ in range(_IPM_STEPS):
+    for step in range(_IPM_STEPS):
         Xa, Sa, A0a = X[active], Sl[active], A0[active]
         n = active.size
         mu = np.real(np.einsum("sbij,sbji->s", Xa, Sa)) / (2 * N)
@@ -211,8 +248,8 @@ def _level_sdp(
         X[active] = hermitian(Xa + ap[:, None, None, None] * dX)
         y[active] = y[active] + ad[:, None] * dy
         Sl[active] = slacks(y[active], active)
-        if snapshots is not None:
-            snapshots.append(X[:, 0].copy())
+        if snapshots is not None and window[0] <= step < window[1]:
+            snapshots.append(_feasible(A0, E, X, b, kkt))
     return y[:, :K], X[:, 0]
 
 
@@ -370,9 +407,11 @@ def final_level(
         axis=1,
     )
     shots: list[np.ndarray] = []
-    x, last = _level_sdp(Mc, scalings, E, F, x0, floor=floor, inexact=inexact, snapshots=shots)
+    x, last = _level_sdp(
+        Mc, scalings, E, F, x0, floor=floor, inexact=inexact, snapshots=shots, window=_SNAPSHOTS
+    )
     Ws = []
-    for Wc in shots[_SNAPSHOTS[0] : _SNAPSHOTS[1]] or [last]:
+    for Wc in shots or [last]:
         Wm = _dual_back(Mc, scalings, F, Ri, Wc)
         Wfull = W.copy()
         Wfull[rows] = Wm
