@@ -261,6 +261,7 @@ def minimise_by_dinkelbach(
     lower: np.ndarray,
     tol: float,
     levels: int = _LEVELS,
+    settle: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Optimal D-G bound (on mu squared) for M (S, N, N) from the scalings D0 > 0, G0.
 
@@ -278,6 +279,8 @@ def minimise_by_dinkelbach(
         Relative accuracy on mu: a matrix stops once a level gains less than a hundredth of it.
     levels : int, optional
         Limit on Dinkelbach's levels.
+    settle : float, optional
+        A matrix also stops once its bound on mu is within this (relative) of ``lower``.
 
     Returns
     -------
@@ -316,7 +319,7 @@ def minimise_by_dinkelbach(
         # (the last pass only evaluates the last level's point)
         done = (lam <= 0) | (previous[active] - lam <= _PROGRESS * tol * np.abs(lam))
         done |= level == levels
-        done |= lam <= lower[active] ** 2
+        done |= lam <= (lower[active] * (1 + settle)) ** 2
         previous[active] = lam
         keep = ~done
         active, Mc, Gc, lam, R = active[keep], Mc[keep], Gc[keep], lam[keep], R[keep]

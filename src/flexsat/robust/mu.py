@@ -798,7 +798,10 @@ def _bounds(
             np.where(gain, low, lower[rows]),
             np.where(gain[:, None, None], low_delta, delta[rows]),
         )
-        found, D, G = minimise_by_dinkelbach(Ms[rows], basis, *at.matrices(), low, tol)
+        # (a row stops once within half the gap of its lower bound: it settles there)
+        found, D, G = minimise_by_dinkelbach(
+            Ms[rows], basis, *at.matrices(), low, tol, settle=_DINKELBACH_GAP / 2
+        )
         proof = _certify(Ms[rows], D, G, found)
         D_all, G_all = identity.copy(), np.zeros_like(Ms)
         D_all[rows], G_all[rows] = D, G
