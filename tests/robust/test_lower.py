@@ -294,3 +294,62 @@ def test_top_eigenpair_of_3_by_3_matches_eig():
     # the residuals, independently of eig
     res = np.einsum("sij,sj->si", A, right) - lam[:, None] * right
     assert np.all(np.linalg.norm(res, axis=1) <= 1e-13 * scale)
+
+
+def test_eigenpairs_of_2_by_2_match_eig():
+    """The closed-form eigen-decomposition of 2 x 2 matrices (the real-part-alone candidate of
+    two real scalars) against LAPACK's ``eig``: both eigenvalues, the projectors v w of the
+    right and left eigenvectors (w = rows of V^-1), also for real matrices with a complex pair
+    (the positive imaginary part first, as ``eig``), a near-zero eigenvalue and entries of
+    1e-150 and 1e150; the degenerate rows (zero, a multiple of I, defective, a near-double
+    eigenvalue) are flagged for ``eig``."""
+    from flexsat.robust.lower import _eigen_2, _left_eigenvector, _real_candidate
+
+    rng = np.random.default_rng(5)
+    S = 600
+    A = rng.normal(size=(S, 2, 2)) + 1j * rng.normal(size=(S, 2, 2))
+    A[:200] = A[:200].real  # real: many complex pairs
+    A[0], A[1], A[2] = 0.0, 3 * np.eye(2), [[1.0, 1.0], [0.0, 1.0]]
+    A[3] = [[1.0, 1e-9], [0.0, 1.0 + 1e-9]]  # near-double
+    A[4] = [[1.0, 2.0], [2.0, 4.0 + 1e-12]]  # an eigenvalue near 0
+    A[5] *= 1e-150
+    A[6] *= 1e150
+    lam, V, W, ok = _eigen_2(A)
+    assert not np.any(ok[:4])
+    assert np.all(ok[4:])
+    ev, VV = np.linalg.eig(A)
+    scale = np.linalg.norm(A, axis=(1, 2))
+    # the same eigenvalues (paired by nearness), and eig's order on real matrices' pairs
+    near = np.argmin(np.abs(ev[:, :, None] - lam[:, None, :]), axis=2)
+    paired = np.take_along_axis(lam, near, axis=1)
+    assert np.all(np.max(np.abs(paired - ev), axis=1)[4:] <= 1e-14 * scale[4:])
+    pair = np.flatnonzero(np.abs(ev[:200, 0].imag) > 1e-3 * scale[:200])
+    assert pair.size > 50
+    assert np.all(lam[pair, 0].imag > 0) and np.all(ev[pair, 0].imag > 0)
+    A, V, W, VV, lam, near, scale = (X[4:] for X in (A, V, W, VV, lam, near, scale))
+    idx = np.arange(S - 4)
+    for k in range(2):
+        P = V[:, :, k, None] * W[:, None, k, :]
+        j = near[:, k]
+        Wref = np.linalg.inv(VV)
+        Pref = VV[idx, :, j][:, :, None] * Wref[idx, j, :][:, None, :]
+        err = np.max(np.abs(P - Pref), axis=(1, 2))
+        assert np.all(err <= 1e-10 * np.maximum(np.max(np.abs(Pref), axis=(1, 2)), 1))
+        # residuals and normalisation, independently of eig
+        res = np.einsum("sij,sj->si", A, V[:, :, k]) - lam[:, k, None] * V[:, :, k]
+        assert np.all(np.linalg.norm(res, axis=1) <= 1e-14 * scale)
+        assert np.allclose(np.sum(W[:, k, :] * V[:, :, k], axis=1), 1.0)
+    # the candidate chosen is eig's (up to the conjugate of a real matrix's pair)
+    A = rng.normal(size=(S, 2, 2)) + 1j * rng.normal(size=(S, 2, 2))
+    A[:200] = A[:200].real
+    A[0], A[1] = 0.0, [[1.0, 1.0], [0.0, 1.0]]
+    ev, VV = np.linalg.eig(A)
+    scale = np.linalg.norm(A, axis=(1, 2))
+    cand, right, left = _real_candidate(A)
+    score = np.abs(ev) - 10 * np.abs(ev.imag)
+    k = np.argmax(score, axis=1)
+    ref = ev[np.arange(S), k]
+    close = np.minimum(np.abs(cand - ref), np.abs(cand - np.conj(ref)))
+    assert np.all(close <= 1e-13 * scale)
+    ref_left = _left_eigenvector(VV, k)
+    assert np.allclose(np.sum(left * right, axis=1)[np.any(ref_left != 0, axis=1)], 1.0)

@@ -403,6 +403,90 @@ def _left_eigenvector(V: np.ndarray, k: np.ndarray) -> np.ndarray:
     return np.where(ok[:, None], left, 0.0)
 
 
+def _real_candidate(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The eigenvalue of each A (S, n, n) closest to the real axis among the large ones (the
+    largest |lam| - 10 |Im lam|), its right eigenvector v (S, n) and its left one w (S, n),
+    w A = lam w with w . v = 1 (zero where defective to rounding, as :func:`_left_eigenvector`).
+
+    For n = 2 in closed form (:func:`_eigen_2`, several times cheaper than ``eig`` on the many
+    2 x 2 matrices of two real scalars), ``eig`` on the rows where that is not accurate to
+    rounding and for other n."""
+    S, n, _ = A.shape
+    lam, right, left = np.zeros(S, complex), np.zeros((S, n), complex), np.zeros((S, n), complex)
+    rows = np.arange(S)
+    if n == 2 and S:
+        ev, V, W, ok = _eigen_2(A)
+        # (scores tied to rounding, a complex pair: the first, as eig's order has it)
+        score = np.abs(ev) - 10 * np.abs(ev.imag)
+        k = (score[:, 1] > score[:, 0] + 1e-13 * np.max(np.abs(ev), axis=1)).astype(int)
+        idx = np.arange(S)
+        lam, right, left = ev[idx, k], V[idx, :, k], W[idx, k, :]
+        rows = np.flatnonzero(~ok)
+    if rows.size:
+        ev, V = np.linalg.eig(A[rows])
+        k = np.argmax(np.abs(ev) - 10 * np.abs(ev.imag), axis=1)
+        idx = np.arange(rows.size)
+        lam[rows], right[rows], left[rows] = ev[idx, k], V[idx, :, k], _left_eigenvector(V, k)
+    return lam, right, left
+
+
+def _eigen_2(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Eigenvalues (S, 2), unit right eigenvectors (columns of V, (S, 2, 2)) and left ones
+    (rows of W = V^-1, (S, 2, 2)) of 2 x 2 matrices A (S, 2, 2) in closed form, and where they
+    are accurate to rounding (S,).
+
+    lam = (a + d) / 2 +- sqrt(((a - d) / 2)^2 + b c), in ``eig``'s order for a real matrix with
+    a complex pair (positive imaginary part first); the smaller root is det / the larger one
+    (no cancellation). The right eigenvector of lam is the larger of (b, lam - a) and
+    (lam - d, c), the left one the larger of (c, lam - a) and (lam - d, b), scaled so that
+    w . v = 1. Accepted where the eigenvalues are separated (relative 1e-6: well-conditioned
+    eigenvectors), both residuals within 1e-13 ||A||_F and w . v well away from 0.
+    """
+    S = A.shape[0]
+    with np.errstate(all="ignore"):
+        norm = np.sqrt(np.sum(np.abs(A) ** 2, axis=(1, 2)))
+        An = A / np.where(norm > 0, norm, 1.0)[:, None, None]
+        a, b, c, d = An[:, 0, 0], An[:, 0, 1], An[:, 1, 0], An[:, 1, 1]
+        mean = 0.5 * (a + d)
+        disc = np.sqrt((0.5 * (a - d)) ** 2 + b * c)
+        plus, minus = mean + disc, mean - disc
+        det = a * d - b * c
+        # (a tie, a real matrix's complex pair: the root of positive imaginary part first)
+        first = (np.abs(plus) > np.abs(minus)) | (
+            (np.abs(plus) == np.abs(minus)) & (plus.imag >= minus.imag)
+        )
+        big = np.where(first, plus, minus)
+        small = np.where(np.abs(big) > 0, det / np.where(np.abs(big) > 0, big, 1.0), 0.0)
+        lam = np.stack([np.where(first, big, small), np.where(first, small, big)], axis=1)
+        V = np.empty((S, 2, 2), complex)
+        W = np.empty((S, 2, 2), complex)
+        ok = (norm > 0) & np.all(np.isfinite(lam), axis=1)
+        ok &= np.abs(lam[:, 0] - lam[:, 1]) > 1e-6 * np.max(np.abs(lam), axis=1)
+        for k in range(2):
+            x = lam[:, k]
+            r1 = np.stack([b, x - a], axis=1)
+            r2 = np.stack([x - d, c], axis=1)
+            l1 = np.stack([c, x - a], axis=1)
+            l2 = np.stack([x - d, b], axis=1)
+            n1, n2 = np.sum(np.abs(r1) ** 2, axis=1), np.sum(np.abs(r2) ** 2, axis=1)
+            v = np.where((n1 >= n2)[:, None], r1, r2)
+            v = v / np.sqrt(np.maximum(n1, n2))[:, None]
+            m1, m2 = np.sum(np.abs(l1) ** 2, axis=1), np.sum(np.abs(l2) ** 2, axis=1)
+            w = np.where((m1 >= m2)[:, None], l1, l2)
+            wv = np.sum(w * v, axis=1)
+            cos = np.abs(wv) / np.sqrt(np.maximum(m1, m2))
+            w = w / wv[:, None]
+            B = An - x[:, None, None] * np.eye(2)
+            res_v = np.sum(np.abs(np.einsum("sij,sj->si", B, v)) ** 2, axis=1)
+            res_w = np.sum(np.abs(np.einsum("si,sij->sj", w, B)) ** 2, axis=1)
+            res_w = res_w / np.sum(np.abs(w) ** 2, axis=1)
+            ok &= (res_v <= 1e-26) & (res_w <= 1e-26) & (cos > 1e-3)
+            ok &= np.all(np.isfinite(v), axis=1) & np.all(np.isfinite(w), axis=1)
+            V[:, :, k], W[:, k, :] = v, w
+        lam = lam * norm[:, None]
+    return lam, V, W, ok
+
+
 def _real_eigenvalue(
     Mrr: np.ndarray, q: np.ndarray, collect: np.ndarray, steps: int = 10
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -420,15 +504,8 @@ def _real_eigenvalue(
     todo = np.arange(S)
     for _ in range(steps):
         Mt = Mrr[todo]
-        ev, V = np.linalg.eig((q[todo] @ collect.T)[:, :, None] * Mt)
-        # the eigenvalue closest to the real axis among the large ones
-        score = np.abs(ev) - 10 * np.abs(ev.imag)
-        k = np.argmax(score, axis=1)
-        idx = np.arange(todo.size)
-        lam_t = ev[idx, k]
+        lam_t, right, left = _real_candidate((q[todo] @ collect.T)[:, :, None] * Mt)
         lam[todo] = lam_t
-        right = V[idx, :, k]
-        left = _left_eigenvector(V, k)
         # d lam / d q_i = sum over block i's slots of left_k (Mrr right)_k (left . right = 1)
         g = np.imag(left * np.einsum("sij,sj->si", Mt, right)) @ collect
         gg = np.sum(g**2, axis=1)
