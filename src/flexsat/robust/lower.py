@@ -206,29 +206,45 @@ def _power_iteration(
     d_fixed = np.sqrt(np.where(ok, nw / np.where(ok, na, 1.0), 1.0))
     # Delta commutes with the balancing diag(ds), so a perturbation of Mb is one of M.
     if not structure.has_real:
-        return (*_close_complex(Mb, Q), d_fixed)
+        return (*_close_complex(Mb, Q, structure), d_fixed)
     beta = np.linalg.norm(np.einsum("sij,sj->si", Mb, b), axis=1)
     real_owner = np.cumsum(is_real)[slots.owner[slot_real]] - 1
-    return (*_close_mixed(Mb, Q, slot_real, real_owner, beta), d_fixed)
+    return (*_close_mixed(Mb, Q, structure, slot_real, real_owner, beta), d_fixed)
 
 
-def _close_complex(M: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _close_complex(
+    M: np.ndarray, Q: np.ndarray, structure: BlockStructure
+) -> tuple[np.ndarray, np.ndarray]:
     """Delta = Q / lambda for the eigenvalue lambda of Q M of largest modulus."""
     ev = np.linalg.eigvals(Q @ M)
     lam = ev[np.arange(len(ev)), np.argmax(np.abs(ev), axis=1)]
     ok = np.abs(lam) > 1e-14
     delta = np.where(ok[:, None, None], Q / np.where(ok, lam, 1)[:, None, None], 0)
-    return _attained(delta, ok), delta
+    return _attained(delta, ok, structure), delta
 
 
-def _attained(delta: np.ndarray, ok: np.ndarray) -> np.ndarray:
-    """The lower bound 1 / sigma_max(Delta) of a singularising Delta (0 where not ok)."""
-    n = np.linalg.norm(delta, ord=2, axis=(-2, -1))
+def _attained(delta: np.ndarray, ok: np.ndarray, structure: BlockStructure) -> np.ndarray:
+    """The lower bound 1 / sigma_max(Delta) of a singularising Delta in the structure (0 where
+    not ok): sigma_max of a block-diagonal Delta is its largest block's, |value| for a scalar
+    block (value I), the SVD's only on full blocks (not on the whole N x N Delta)."""
+    norms = []
+    for blk in structure.blocks:
+        sl = blk.slots
+        if blk.kind == "full":
+            norms.append(np.linalg.norm(delta[:, sl, sl], ord=2, axis=(-2, -1)))
+        else:
+            norms.append(np.abs(delta[:, blk.start, blk.start]))
+    n = np.max(np.stack(norms, axis=1), axis=1)
     return np.where(ok & (n > 0), 1.0 / np.maximum(n, _TINY), 0.0)
 
 
 def _close_mixed(
-    M: np.ndarray, Q: np.ndarray, slot_real: np.ndarray, real_owner: np.ndarray, beta: np.ndarray
+    M: np.ndarray,
+    Q: np.ndarray,
+    structure: BlockStructure,
+    slot_real: np.ndarray,
+    real_owner: np.ndarray,
+    beta: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The best exact perturbation built from the iteration's Q, for mixed structures.
 
@@ -268,7 +284,7 @@ def _close_mixed(
             full_delta[:, c[:, None], c[None, :]] = np.where(
                 ok[:, None, None], Qc / np.where(ok, lam, 1)[:, None, None], 0
             )
-            keep(_attained(full_delta, ok), full_delta)
+            keep(_attained(full_delta, ok, structure), full_delta)
     # one value per real block (the slot of its first row), repeated over its slots
     collect = (real_owner[:, None] == np.arange(real_owner.max() + 1)[None, :]).astype(float)
     first = np.unique(real_owner, return_index=True)[1]
@@ -278,7 +294,7 @@ def _close_mixed(
     ok = lam > 0
     full_delta = np.zeros((S, N, N), complex)
     full_delta[:, r, r] = np.where(ok[:, None], q[:, real_owner] / np.where(ok, lam, 1)[:, None], 0)
-    keep(_attained(full_delta, ok), full_delta)
+    keep(_attained(full_delta, ok, structure), full_delta)
     return best, delta
 
 
