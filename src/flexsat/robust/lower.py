@@ -143,34 +143,53 @@ def _power_iteration(
         return np.sqrt(slots.sum(np.abs(v) ** 2))
 
     def unit(v: np.ndarray) -> np.ndarray:
-        return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), _TINY)
+        # (np.linalg.norm's own sum of Re(conj(v) v), without its per-call overhead)
+        size = np.sqrt(np.add.reduce((v.conj() * v).real, axis=1, keepdims=True))
+        return v / np.maximum(size, _TINY)
 
     a_out, b_out, w_out = (np.zeros_like(b) for _ in range(3))
     qb_out = np.zeros_like(qb)
     rows, Mrun, MrunH = np.arange(S), Mb, MbH
+    # the kinds present: the terms of the others are zero and not formed (each is several
+    # small numpy calls per iteration, the iteration's cost on the few rows of a late call)
+    has_real, has_rep, has_full = bool(is_real.any()), bool(is_rep.any()), bool(is_full.any())
+    nw = norms(w)
     for it in range(iterations):
         b_before = b
         a = unit((Mrun @ b[:, :, None])[:, :, 0])
         if it == 0:
             qb = np.real(slots.sum(np.conj(b) * a))
-        na, nb, nw = norms(a), norms(b), norms(w)
+        # (nw: w's, from the iteration before)
+        na, nb = norms(a), norms(b)
         na_safe = na + (na <= eps * nb) * (nb + eps)
         wa = slots.sum(np.conj(w) * a)
-        qz = np.sign(qb) * nb / na_safe + step * np.real(wa)
-        qz /= np.maximum(np.abs(qz), 1.0)
-        phase = np.where(np.abs(wa) > eps, wa / np.maximum(np.abs(wa), eps), 0)
-        ratio = np.where(na > eps * nw, nw / np.maximum(na, _TINY), 0)
-        on_w = np.where(is_real, qz, np.where(is_rep, phase, 0))
-        z = slots.spread(on_w) * w + slots.spread(np.where(is_full, ratio, 0)) * a
+        on_w = 0
+        if has_rep:
+            size = np.abs(wa)
+            on_w = np.where(is_rep, np.where(size > eps, wa / np.maximum(size, eps), 0), 0)
+        if has_real:
+            qz = np.sign(qb) * nb / na_safe + step * np.real(wa)
+            qz /= np.maximum(np.abs(qz), 1.0)
+            on_w = np.where(is_real, qz, on_w)
+        z = slots.spread(on_w) * w if has_real or has_rep else np.zeros_like(w)
+        if has_full:
+            ratio = np.where(na > eps * nw, nw / np.maximum(na, _TINY), 0)
+            z = z + slots.spread(np.where(is_full, ratio, 0)) * a
         w = unit((MrunH @ z[:, :, None])[:, :, 0])
         nw = norms(w)
         wa = slots.sum(np.conj(w) * a)
-        qb = np.sign(qz) * nb / na_safe + step * np.real(wa)
-        qb /= np.maximum(np.abs(qb), 1.0)
-        phase = np.where(np.abs(wa) > eps, np.conj(wa) / np.maximum(np.abs(wa), eps), 0)
-        ratio = np.where(nw > eps * na, na / np.maximum(nw, _TINY), 0)
-        on_a = np.where(is_real, qb, np.where(is_rep, phase, 0))
-        b = slots.spread(on_a) * a + slots.spread(np.where(is_full, ratio, 0)) * w
+        on_a = 0
+        if has_rep:
+            size = np.abs(wa)
+            on_a = np.where(is_rep, np.where(size > eps, np.conj(wa) / np.maximum(size, eps), 0), 0)
+        if has_real:
+            qb = np.sign(qz) * nb / na_safe + step * np.real(wa)
+            qb /= np.maximum(np.abs(qb), 1.0)
+            on_a = np.where(is_real, qb, on_a)
+        b = slots.spread(on_a) * a if has_real or has_rep else np.zeros_like(a)
+        if has_full:
+            ratio = np.where(nw > eps * na, na / np.maximum(nw, _TINY), 0)
+            b = b + slots.spread(np.where(is_full, ratio, 0)) * w
         if it % 10 == 9:
             # converged rows leave the iteration; the rest is compressed
             moving = np.max(np.abs(b - b_before), axis=1) >= 1e-9
@@ -178,7 +197,7 @@ def _power_iteration(
             for full, part in ((a_out, a), (b_out, b), (w_out, w), (qb_out, qb)):
                 full[rows[still]] = part[still]
             rows, a, b, w, qb = rows[moving], a[moving], b[moving], w[moving], qb[moving]
-            Mrun, MrunH = Mrun[moving], MrunH[moving]
+            Mrun, MrunH, nw = Mrun[moving], MrunH[moving], nw[moving]
             if rows.size == 0:
                 break
     for full, part in ((a_out, a), (b_out, b), (w_out, w), (qb_out, qb)):
