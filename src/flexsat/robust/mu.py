@@ -1410,11 +1410,19 @@ def _osborne(M: np.ndarray, structure: BlockStructure, sweeps: int = 12) -> np.n
     m = P.shape[0]
     off = 1.0 - np.eye(m)
     logd = np.zeros((M.shape[0], m))
+    # only block i's row and column of the weights exp(2 (logd_i - logd_j)), written with the
+    # strides of the full (S, m, m) array's, so that the sums are its row's and column's to the
+    # last bit
+    B_row = [B[:, i, :] * off[i] for i in range(m)]
+    B_col = [B[:, :, i] * off[:, i] for i in range(m)]
+    weights = np.empty((M.shape[0], m, m))
     for _ in range(sweeps):
         for i in range(m):
-            ratio = np.exp(2 * (logd[:, :, None] - logd[:, None, :]))
-            row = np.einsum("sj,sj->s", B[:, i, :] * off[i], ratio[:, i, :])
-            col = np.einsum("sj,sj->s", B[:, :, i] * off[:, i], ratio[:, :, i])
+            along, across = weights[:, i, :], weights[:, :, i]
+            np.exp(2 * (logd[:, i, None] - logd), out=along)
+            row = np.einsum("sj,sj->s", B_row[i], along)
+            np.exp(2 * (logd - logd[:, i, None]), out=across)
+            col = np.einsum("sj,sj->s", B_col[i], across)
             ok = (row > _TINY) & (col > _TINY)
             logd[:, i] += np.where(
                 ok, 0.25 * np.log(np.where(ok, col / np.where(ok, row, 1), 1)), 0.0
