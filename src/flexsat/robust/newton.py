@@ -146,6 +146,13 @@ class Frame:
         return LH @ self.L, LH @ self.Gh @ self.L
 
 
+def _norm(X: np.ndarray, axis: int | tuple[int, int]) -> np.ndarray:
+    """np.linalg.norm(X, axis=axis) (2-norm of vectors, Frobenius of matrices): its own sum,
+    the same to the last bit, without its per-call overhead (the many small calls of Newton's
+    iteration)."""
+    return np.sqrt(np.add.reduce((X.conj() * X).real, axis=axis))
+
+
 def _diag(v: np.ndarray) -> np.ndarray:
     out = np.zeros((*v.shape, v.shape[-1]), complex)
     idx = np.arange(v.shape[-1])
@@ -178,12 +185,12 @@ def frame_from(D: np.ndarray, G: np.ndarray, scalings: Scalings) -> Frame:
     if scalings.diagonal:
         d = np.real(np.einsum("snn->sn", D))
         g = np.real(np.einsum("snn->sn", G))
-        bad = ~np.all((d > 0) & np.isfinite(d) & np.isfinite(g), axis=1)
+        bad = ~((d > 0) & np.isfinite(d) & np.isfinite(g)).all(axis=1)
         d[bad], g[bad] = 1.0, 0.0
         s = np.sqrt(d)
         return Frame(s, 1.0 / s, g / d)
     D = hermitian(D)
-    ok = np.all(np.isfinite(D), axis=(1, 2)) & np.all(np.isfinite(G), axis=(1, 2))
+    ok = np.isfinite(D).all(axis=(1, 2)) & np.isfinite(G).all(axis=(1, 2))
     D[~ok], G[~ok] = np.eye(D.shape[-1]), 0
     w, U = np.linalg.eigh(D)
     bad = w[:, 0] <= 1e-300
@@ -261,7 +268,7 @@ def moved(frame: Frame, scalings: Scalings, x: np.ndarray, y: np.ndarray) -> tup
         # its largest entry 1, so that scalings spanning many decades neither overflow nor
         # underflow
         axes = (1,) if L.ndim == 2 else (1, 2)
-        size = np.max(np.abs(L), axis=axes)
+        size = np.abs(L).max(axis=axes)
         size = np.where(np.isfinite(size) & (size > 0), size, 1.0)
         shape = (-1, 1) if L.ndim == 2 else (-1, 1, 1)
         L, Linv = L / size.reshape(shape), Linv * size.reshape(shape)
@@ -304,7 +311,7 @@ def relative_d(frame: Frame, scalings: Scalings) -> np.ndarray:
         In (0, 1], 1 at the largest parameter of each row.
     """
     d = np.abs(frame.L[:, scalings.d_slot]) ** 2
-    return d / np.maximum(np.max(d, axis=1, keepdims=True), _TINY)
+    return d / np.maximum(d.max(axis=1, keepdims=True), _TINY)
 
 
 def floor_steps(frame: Frame, scalings: Scalings, floors: np.ndarray) -> np.ndarray:
@@ -419,18 +426,13 @@ def evaluate(M: np.ndarray, frame: Frame) -> Eigen:
     C = np.conj(np.swapaxes(Mh, -1, -2)) @ Mh + X + np.conj(np.swapaxes(X, -1, -2))
     N = M.shape[-1]
     with np.errstate(all="ignore"):
-        err = (
-            8
-            * N
-            * _EPS
-            * (np.sum(np.abs(Mh) ** 2, axis=(1, 2)) + 2 * np.linalg.norm(X, axis=(1, 2)))
-        )
+        err = 8 * N * _EPS * ((np.abs(Mh) ** 2).sum(axis=(1, 2)) + 2 * _norm(X, (1, 2)))
     # scalings spanning more than _SPREAD (L at most 1, so L^-1 tells) certify nothing reliably
     # once D = L^H L is formed; and D's every entry has its own exponent, so what is lost when it
     # is formed is the accuracy of the small eigenvalues of D equilibrated by its diagonal
     dense = frame.Linv.ndim == 3
-    spread = np.max(np.abs(frame.Linv), axis=(1, 2) if dense else (1,))
-    broken = ~(np.all(np.isfinite(C), axis=(1, 2)) & np.isfinite(err) & (spread < _SPREAD))
+    spread = np.abs(frame.Linv).max(axis=(1, 2) if dense else (1,))
+    broken = ~(np.isfinite(C).all(axis=(1, 2)) & np.isfinite(err) & (spread < _SPREAD))
     if dense:
         D = np.conj(np.swapaxes(frame.L, -1, -2)) @ frame.L
         d = np.sqrt(np.maximum(np.real(np.einsum("sii->si", D)), _TINY))
@@ -647,7 +649,7 @@ def _curvatures(eigenvalues: np.ndarray) -> np.ndarray:
     """|eigenvalues| of the Hessian (saddle-free Newton), kept off zero: a direction of no
     curvature gets a long but finite step, which the acceptance test then judges."""
     size = np.abs(eigenvalues)
-    return np.maximum(size, 1e-12 * np.max(size, axis=-1, keepdims=True) + _TINY)
+    return np.maximum(size, 1e-12 * size.max(axis=-1, keepdims=True) + _TINY)
 
 
 def _split(step: np.ndarray, n_d: int) -> tuple[np.ndarray, np.ndarray]:
@@ -752,15 +754,15 @@ def _trust_region_shift(curv: np.ndarray, Ug: np.ndarray, radius: np.ndarray) ->
     """
     nu = np.zeros(len(curv))
     with np.errstate(all="ignore"):
-        rows = np.flatnonzero(np.sum((Ug / curv) ** 2, axis=1) > radius**2)
+        rows = np.flatnonzero(((Ug / curv) ** 2).sum(axis=1) > radius**2)
         c, u2, r = curv[rows], Ug[rows] ** 2, radius[rows]
         x = np.zeros(rows.size)
         for _ in range(30):
             if rows.size == 0:
                 break
             d = c + x[:, None]
-            norm = np.maximum(np.sqrt(np.sum(u2 / d**2, axis=1)), _TINY)
-            slope = np.sum(u2 / d**3, axis=1) / norm**3
+            norm = np.maximum(np.sqrt((u2 / d**2).sum(axis=1)), _TINY)
+            slope = (u2 / d**3).sum(axis=1) / norm**3
             x = np.maximum(x + (1.0 / r - 1.0 / norm) / slope, 0.0)
             going = np.abs(norm - r) > 1e-3 * r
             nu[rows[~going]] = x[~going]
@@ -849,14 +851,14 @@ def minimise_bound(
             grad[r, k] = 0.0
             hess[r, k, :], hess[r, :, k] = 0.0, 0.0
             hess[r, k, k] = 1.0
-        ok = np.isfinite(value) & np.all(np.isfinite(hess), axis=(1, 2))
-        ok &= np.all(np.isfinite(grad), axis=1)
+        ok = np.isfinite(value) & np.isfinite(hess).all(axis=(1, 2))
+        ok &= np.isfinite(grad).all(axis=1)
         hess[~ok] = np.eye(K - 1)
         grad[~ok] = 0.0
         # Jacobi scaling: the coordinates' natural units differ by orders of magnitude (a G
         # parameter acts through the balanced matrix, a D parameter through its square)
         size = np.abs(np.einsum("sii->si", hess))
-        units = np.sqrt(np.maximum(size, 1e-12 * np.max(size, axis=1, keepdims=True) + _TINY))
+        units = np.sqrt(np.maximum(size, 1e-12 * size.max(axis=1, keepdims=True) + _TINY))
         curv, U = np.linalg.eigh(hess / units[:, :, None] / units[:, None, :])
         return grad / units, _curvatures(curv), U, ok, units
 
@@ -896,7 +898,7 @@ def minimise_bound(
     Ma = M
     for iteration in range(max_steps + 1):
         with np.errstate(divide="ignore", invalid="ignore"):
-            decrement = np.sum(Ug**2 / curv, axis=1)
+            decrement = (Ug**2 / curv).sum(axis=1)
         # done where the decrease left (about half the decrement) is below the tolerance, or
         # below a looser one and within the rounding of the bound itself (no step can then be
         # judged: an optimum approached as a block's D -> 0 stops there)
@@ -907,7 +909,7 @@ def minimise_bound(
         if floors is not None:
             # optimal with a D parameter held at its floor is optimal on the floored set only
             # (M's entries spanning 1e9 need D beyond it): done there, but not converged
-            floored = np.any(relative_d(current, scalings)[:, 1:] <= 2 * floors[1:], axis=1)
+            floored = (relative_d(current, scalings)[:, 1:] <= 2 * floors[1:]).any(axis=1)
             stop |= done & floored
             done &= ~floored
         if separation is not None:
@@ -917,7 +919,7 @@ def minimise_bound(
             done &= ~flat
         converged[index[done]] = True
         finished = done | stop | (iteration == max_steps)
-        if np.any(finished):
+        if finished.any():
             at = index[finished]
             out.put(at, current.take(np.flatnonzero(finished)))
             out_bound[at] = cert[finished]
@@ -929,7 +931,7 @@ def minimise_bound(
             )
             out_terms.ok[at], out_terms.units[at] = ok[finished], units[finished]
             moving = ~finished
-            if not np.any(moving):
+            if not moving.any():
                 break
             index, Ma, value, grad, curv, U, Ug, sep, ok, cert, noise, level, tol, units, radius = (
                 X[moving]
@@ -957,10 +959,10 @@ def minimise_bound(
         damped = curv + nu[:, None]
         scaled = -np.einsum("sij,sj->si", U, Ug / damped)
         # the decrease the quadratic model promises for this step
-        model = np.sum(Ug**2 / damped, axis=1) - 0.5 * np.sum(curv * (Ug / damped) ** 2, axis=1)
+        model = (Ug**2 / damped).sum(axis=1) - 0.5 * (curv * (Ug / damped) ** 2).sum(axis=1)
         step = scaled / units
         # and never more than _LOG_STEP in a log-scaling coordinate
-        largest = np.max(np.abs(step[:, : n_d - 1]), axis=1, initial=0.0)
+        largest = np.abs(step[:, : n_d - 1]).max(axis=1, initial=0.0)
         scale = np.minimum(1.0, _LOG_STEP / np.maximum(largest, _TINY))
         step *= scale[:, None]
         model *= scale
@@ -972,7 +974,7 @@ def minimise_bound(
         longer = accept & (scale == 1.0) & (fall > _EXTEND * model)
         rows = np.flatnonzero(longer)
         factor = 1.0
-        reach = np.max(np.abs(step[:, : n_d - 1]), axis=1, initial=0.0)
+        reach = np.abs(step[:, : n_d - 1]).max(axis=1, initial=0.0)
         for _ in range(_EXTENSIONS):
             rows = rows[2.0 * factor * reach[rows] <= _LOG_REACH]
             if rows.size == 0:
@@ -987,10 +989,10 @@ def minimise_bound(
             for name in ("lam", "V", "W", "err"):
                 getattr(new, name)[take] = getattr(far_eig, name)[gain]
             trial_value[take] = far_value[gain]
-            radius[take] = np.maximum(radius[take], factor * np.linalg.norm(scaled[take], axis=1))
+            radius[take] = np.maximum(radius[take], factor * _norm(scaled[take], 1))
             rows = take
         # the radius follows the model's quality
-        length = np.linalg.norm(scaled, axis=1) * scale
+        length = _norm(scaled, 1) * scale
         radius = np.where(ratio < _SHRINK, _SHRINK * np.minimum(radius, length), radius)
         grow = (ratio > _GROW) & (length >= 0.9 * radius)
         radius = np.where(grow, 2.0 * radius, radius)
