@@ -36,6 +36,13 @@ _ALIGNMENTS = 3
 _GENERIC = np.exp(1j * np.arange(1, 65)) / np.sqrt(np.arange(1, 65))
 
 
+def _norm(v: np.ndarray, keepdims: bool = False) -> np.ndarray:
+    """np.linalg.norm(v, axis=1, keepdims=keepdims) for a stack of vectors v (S, n): its own
+    sum of Re(conj(v) v), the same to the last bit, without its per-call overhead (the many
+    small calls of the power iteration and the ascent)."""
+    return np.sqrt(np.add.reduce((v.conj() * v).real, axis=1, keepdims=keepdims))
+
+
 class _Slots:
     """Per-block sums over slots and per-block values spread back to slots."""
 
@@ -111,7 +118,7 @@ def lower_bound(
     starts += [rng.normal(size=(S, N)) + 1j * rng.normal(size=(S, N)) for _ in range(restarts - 1)]
     b0 = np.concatenate(starts) + 0.01 * (rng.random((restarts * S, N)) - 0.5)
     lower, delta, d_fixed = _power_iteration(np.tile(Mb, (restarts, 1, 1)), structure, b0)
-    pick = np.argmax(lower.reshape(restarts, S), axis=0) * S + np.arange(S)
+    pick = lower.reshape(restarts, S).argmax(axis=0) * S + np.arange(S)
     lower, delta = lower[pick], delta[pick]
     # a bound stands only on an exact perturbation: I - M Delta singular to rounding
     exact = _singular(M, delta)
@@ -143,9 +150,7 @@ def _power_iteration(
         return np.sqrt(slots.sum(np.abs(v) ** 2))
 
     def unit(v: np.ndarray) -> np.ndarray:
-        # (np.linalg.norm's own sum of Re(conj(v) v), without its per-call overhead)
-        size = np.sqrt(np.add.reduce((v.conj() * v).real, axis=1, keepdims=True))
-        return v / np.maximum(size, _TINY)
+        return v / np.maximum(_norm(v, keepdims=True), _TINY)
 
     a_out, b_out, w_out = (np.zeros_like(b) for _ in range(3))
     qb_out = np.zeros_like(qb)
@@ -192,7 +197,7 @@ def _power_iteration(
             b = b + slots.spread(np.where(is_full, ratio, 0)) * w
         if it % 10 == 9:
             # converged rows leave the iteration; the rest is compressed
-            moving = np.max(np.abs(b - b_before), axis=1) >= 1e-9
+            moving = np.abs(b - b_before).max(axis=1) >= 1e-9
             still = ~moving
             for full, part in ((a_out, a), (b_out, b), (w_out, w), (qb_out, qb)):
                 full[rows[still]] = part[still]
@@ -211,7 +216,7 @@ def _power_iteration(
         if blk.kind == "real":
             Q[:, sl, sl] = qb[:, i, None, None] * np.eye(blk.size)
         elif blk.kind == "complex":
-            aw = np.sum(np.conj(a[:, sl]) * w[:, sl], axis=1)
+            aw = (np.conj(a[:, sl]) * w[:, sl]).sum(axis=1)
             ph = np.where(np.abs(aw) > eps, aw / np.maximum(np.abs(aw), eps), 1.0)
             Q[:, sl, sl] = ph[:, None, None] * np.eye(blk.size)
         else:
@@ -236,7 +241,7 @@ def _close_complex(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Delta = Q / lambda for the eigenvalue lambda of Q M of largest modulus."""
     ev = np.linalg.eigvals(Q @ M)
-    lam = ev[np.arange(len(ev)), np.argmax(np.abs(ev), axis=1)]
+    lam = ev[np.arange(len(ev)), np.abs(ev).argmax(axis=1)]
     ok = np.abs(lam) > 1e-14
     delta = np.where(ok[:, None, None], Q / np.where(ok, lam, 1)[:, None, None], 0)
     return _attained(delta, ok, structure), delta
@@ -253,7 +258,7 @@ def _attained(delta: np.ndarray, ok: np.ndarray, structure: BlockStructure) -> n
             norms.append(np.linalg.norm(delta[:, sl, sl], ord=2, axis=(-2, -1)))
         else:
             norms.append(np.abs(delta[:, blk.start, blk.start]))
-    n = np.max(np.stack(norms, axis=1), axis=1)
+    n = np.stack(norms, axis=1).max(axis=1)
     return np.where(ok & (n > 0), 1.0 / np.maximum(n, _TINY), 0.0)
 
 
@@ -296,7 +301,7 @@ def _close_mixed(
             F = np.where(invertible[:, None, None], F, np.eye(r.size))
             loop = Mcc + Mcr @ Dr @ np.linalg.solve(F, Mrc)
             ev = np.linalg.eigvals(Qc @ loop)
-            lam = ev[np.arange(S), np.argmax(np.abs(ev), axis=1)]
+            lam = ev[np.arange(S), np.abs(ev).argmax(axis=1)]
             ok = invertible & (np.abs(lam) > 1e-14)
             full_delta = np.zeros((S, N, N), complex)
             full_delta[:, r[:, None], r[None, :]] = Dr
@@ -333,7 +338,7 @@ def _top_eigenpair(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         rows = np.flatnonzero(~ok)
     if rows.size:
         ev, V = np.linalg.eig(A[rows])
-        k = np.argmax(np.abs(ev), axis=1)
+        k = np.abs(ev).argmax(axis=1)
         idx = np.arange(rows.size)
         lam[rows], right[rows], left[rows] = ev[idx, k], V[idx, :, k], _left_eigenvector(V, k)
     return lam, right, left
@@ -372,7 +377,7 @@ def _top_eigenpair_3(
     idx = np.arange(P)
     with np.errstate(all="ignore"):
         # on A / ||A||_F: no overflow in the polynomial's coefficients
-        norm = np.sqrt(np.sum(np.abs(A) ** 2, axis=(1, 2)))
+        norm = np.sqrt((np.abs(A) ** 2).sum(axis=(1, 2)))
         An = A / np.where(norm > 0, norm, 1.0)[:, None, None]
         d0, d1, d2 = An[:, 0, 0], An[:, 1, 1], An[:, 2, 2]
         a01, a10, a02 = An[:, 0, 1], An[:, 1, 0], An[:, 0, 2]
@@ -396,28 +401,28 @@ def _top_eigenpair_3(
             df = (3 * lam - 2 * tr[:, None]) * lam + minors[:, None]
             lam = lam - f / df
         size = np.abs(lam)
-        k = np.argmax(np.where(np.isfinite(size), size, -1.0), axis=1)
+        k = np.where(np.isfinite(size), size, -1.0).argmax(axis=1)
         top = lam[idx, k]
         others = np.arange(3) != k[:, None]
-        second = np.max(np.where(others, size, -np.inf), axis=1)
-        sep = np.min(np.where(others, np.abs(lam - top[:, None]), np.inf), axis=1)
+        second = np.where(others, size, -np.inf).max(axis=1)
+        sep = np.where(others, np.abs(lam - top[:, None]), np.inf).min(axis=1)
         B = An - top[:, None, None] * np.eye(3)
         rows = [_cross(B[:, i], B[:, j]) for i, j in ((0, 1), (0, 2), (1, 2))]
         cols = [_cross(B[:, :, i], B[:, :, j]) for i, j in ((0, 1), (0, 2), (1, 2))]
         v, w = (
-            np.stack(c, 1)[idx, np.argmax(np.stack([np.sum(np.abs(x) ** 2, 1) for x in c], 1), 1)]
+            np.stack(c, 1)[idx, np.stack([np.sum(np.abs(x) ** 2, 1) for x in c], 1).argmax(1)]
             for c in (rows, cols)
         )
-        v = v / np.sqrt(np.sum(np.abs(v) ** 2, axis=1))[:, None]
-        wv = np.sum(w * v, axis=1)
-        cos = np.abs(wv) / np.sqrt(np.sum(np.abs(w) ** 2, axis=1))
+        v = v / np.sqrt((np.abs(v) ** 2).sum(axis=1))[:, None]
+        wv = (w * v).sum(axis=1)
+        cos = np.abs(wv) / np.sqrt((np.abs(w) ** 2).sum(axis=1))
         w = w / wv[:, None]
-        res_v = np.sum(np.abs(np.einsum("sij,sj->si", B, v)) ** 2, axis=1)
-        res_w = np.sum(np.abs(np.einsum("si,sij->sj", w, B)) ** 2, axis=1)
-        res_w = res_w / np.sum(np.abs(w) ** 2, axis=1)
+        res_v = (np.abs(np.einsum("sij,sj->si", B, v)) ** 2).sum(axis=1)
+        res_w = (np.abs(np.einsum("si,sij->sj", w, B)) ** 2).sum(axis=1)
+        res_w = res_w / (np.abs(w) ** 2).sum(axis=1)
         ok = (second < (1 - 1e-9) * np.abs(top)) & (sep > 1e-3 * np.abs(top))
         ok &= (res_v <= 1e-26) & (res_w <= 1e-26) & (cos > 1e-3) & (norm > 0)
-        ok &= np.isfinite(top) & np.all(np.isfinite(v), axis=1) & np.all(np.isfinite(w), axis=1)
+        ok &= np.isfinite(top) & np.isfinite(v).all(axis=1) & np.isfinite(w).all(axis=1)
         top = top * norm
     return top, v, w, ok
 
@@ -434,7 +439,7 @@ def _left_eigenvector(V: np.ndarray, k: np.ndarray) -> np.ndarray:
             W = np.linalg.pinv(V)
         left = W[idx, k, :]
         unit = np.einsum("si,si->s", left, V[idx, :, k])
-    ok = np.all(np.isfinite(left), axis=1) & (np.abs(unit - 1) <= 1e-6)
+    ok = np.isfinite(left).all(axis=1) & (np.abs(unit - 1) <= 1e-6)
     return np.where(ok[:, None], left, 0.0)
 
 
@@ -453,13 +458,13 @@ def _real_candidate(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ev, V, W, ok = _eigen_2(A)
         # (scores tied to rounding, a complex pair: the first, as eig's order has it)
         score = np.abs(ev) - 10 * np.abs(ev.imag)
-        k = (score[:, 1] > score[:, 0] + 1e-13 * np.max(np.abs(ev), axis=1)).astype(int)
+        k = (score[:, 1] > score[:, 0] + 1e-13 * np.abs(ev).max(axis=1)).astype(int)
         idx = np.arange(S)
         lam, right, left = ev[idx, k], V[idx, :, k], W[idx, k, :]
         rows = np.flatnonzero(~ok)
     if rows.size:
         ev, V = np.linalg.eig(A[rows])
-        k = np.argmax(np.abs(ev) - 10 * np.abs(ev.imag), axis=1)
+        k = (np.abs(ev) - 10 * np.abs(ev.imag)).argmax(axis=1)
         idx = np.arange(rows.size)
         lam[rows], right[rows], left[rows] = ev[idx, k], V[idx, :, k], _left_eigenvector(V, k)
     return lam, right, left
@@ -479,7 +484,7 @@ def _eigen_2(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     """
     S = A.shape[0]
     with np.errstate(all="ignore"):
-        norm = np.sqrt(np.sum(np.abs(A) ** 2, axis=(1, 2)))
+        norm = np.sqrt((np.abs(A) ** 2).sum(axis=(1, 2)))
         An = A / np.where(norm > 0, norm, 1.0)[:, None, None]
         a, b, c, d = An[:, 0, 0], An[:, 0, 1], An[:, 1, 0], An[:, 1, 1]
         mean = 0.5 * (a + d)
@@ -495,28 +500,28 @@ def _eigen_2(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
         lam = np.stack([np.where(first, big, small), np.where(first, small, big)], axis=1)
         V = np.empty((S, 2, 2), complex)
         W = np.empty((S, 2, 2), complex)
-        ok = (norm > 0) & np.all(np.isfinite(lam), axis=1)
-        ok &= np.abs(lam[:, 0] - lam[:, 1]) > 1e-6 * np.max(np.abs(lam), axis=1)
+        ok = (norm > 0) & np.isfinite(lam).all(axis=1)
+        ok &= np.abs(lam[:, 0] - lam[:, 1]) > 1e-6 * np.abs(lam).max(axis=1)
         for k in range(2):
             x = lam[:, k]
             r1 = np.stack([b, x - a], axis=1)
             r2 = np.stack([x - d, c], axis=1)
             l1 = np.stack([c, x - a], axis=1)
             l2 = np.stack([x - d, b], axis=1)
-            n1, n2 = np.sum(np.abs(r1) ** 2, axis=1), np.sum(np.abs(r2) ** 2, axis=1)
+            n1, n2 = (np.abs(r1) ** 2).sum(axis=1), (np.abs(r2) ** 2).sum(axis=1)
             v = np.where((n1 >= n2)[:, None], r1, r2)
             v = v / np.sqrt(np.maximum(n1, n2))[:, None]
-            m1, m2 = np.sum(np.abs(l1) ** 2, axis=1), np.sum(np.abs(l2) ** 2, axis=1)
+            m1, m2 = (np.abs(l1) ** 2).sum(axis=1), (np.abs(l2) ** 2).sum(axis=1)
             w = np.where((m1 >= m2)[:, None], l1, l2)
-            wv = np.sum(w * v, axis=1)
+            wv = (w * v).sum(axis=1)
             cos = np.abs(wv) / np.sqrt(np.maximum(m1, m2))
             w = w / wv[:, None]
             B = An - x[:, None, None] * np.eye(2)
-            res_v = np.sum(np.abs(np.einsum("sij,sj->si", B, v)) ** 2, axis=1)
-            res_w = np.sum(np.abs(np.einsum("si,sij->sj", w, B)) ** 2, axis=1)
-            res_w = res_w / np.sum(np.abs(w) ** 2, axis=1)
+            res_v = (np.abs(np.einsum("sij,sj->si", B, v)) ** 2).sum(axis=1)
+            res_w = (np.abs(np.einsum("si,sij->sj", w, B)) ** 2).sum(axis=1)
+            res_w = res_w / (np.abs(w) ** 2).sum(axis=1)
             ok &= (res_v <= 1e-26) & (res_w <= 1e-26) & (cos > 1e-3)
-            ok &= np.all(np.isfinite(v), axis=1) & np.all(np.isfinite(w), axis=1)
+            ok &= np.isfinite(v).all(axis=1) & np.isfinite(w).all(axis=1)
             V[:, :, k], W[:, k, :] = v, w
         lam = lam * norm[:, None]
     return lam, V, W, ok
@@ -543,7 +548,7 @@ def _real_eigenvalue(
         lam[todo] = lam_t
         # d lam / d q_i = sum over block i's slots of left_k (Mrr right)_k (left . right = 1)
         g = np.imag(left * np.einsum("sij,sj->si", Mt, right)) @ collect
-        gg = np.sum(g**2, axis=1)
+        gg = (g**2).sum(axis=1)
         real_now = np.abs(lam_t.imag) <= 1e-12 * np.maximum(np.abs(lam_t), _TINY)
         go = ~(real_now | (gg == 0))
         dq = -(lam_t.imag[go] / gg[go])[:, None] * g[go]
@@ -553,7 +558,7 @@ def _real_eigenvalue(
         q[todo] = np.clip(q[todo] + dq, -1.0, 1.0)
     # the eigenvalue at the final q (the rows that ran out of steps moved after their last one)
     ev = np.linalg.eigvals((q @ collect.T)[:, :, None] * Mrr)
-    lam = ev[np.arange(S), np.argmin(np.abs(ev - lam[:, None]), axis=1)]
+    lam = ev[np.arange(S), np.abs(ev - lam[:, None]).argmin(axis=1)]
     real_now = np.abs(lam.imag) <= 1e-10 * np.maximum(np.abs(lam), _TINY)
     ok = real_now & (np.abs(lam.real) > 1e-14)
     sign = np.where(lam.real < 0, -1.0, 1.0)
@@ -628,7 +633,7 @@ class _Point:
         closing = _close(parts, s[:, None] * q, vector)
         self.gamma, self.grad, self.left, self.vector, self.phase = closing
         with np.errstate(divide="ignore", invalid="ignore"):
-            size = np.maximum(s * np.max(np.abs(q), axis=1, initial=0.0), 1.0 / self.gamma)
+            size = np.maximum(s * np.abs(q).max(axis=1, initial=0.0), 1.0 / self.gamma)
         self.size = np.where(np.isfinite(size) & (size > 0), size, np.inf)
 
     def closes(self) -> np.ndarray:
@@ -682,9 +687,9 @@ def _close(parts: _Parts, x: np.ndarray, vector: np.ndarray | None) -> tuple[np.
         v = np.broadcast_to(_GENERIC[:nc], (P, nc)) if vector is None else vector
         for _ in range(2 if vector is not None else 8):
             v = np.einsum("sij,sj->si", gram, v)
-            v /= np.sqrt(np.sum(np.abs(v) ** 2, axis=1, keepdims=True)) + _TINY
+            v /= np.sqrt((np.abs(v) ** 2).sum(axis=1, keepdims=True)) + _TINY
         Mv = np.einsum("sij,sj->si", Mc, v)
-        gamma = np.sqrt(np.sum(np.abs(Mv) ** 2, axis=1))
+        gamma = np.sqrt((np.abs(Mv) ** 2).sum(axis=1))
         left = Mv / (gamma[:, None] + _TINY)
         right = v
         phase = np.ones(P)
@@ -717,8 +722,8 @@ def _close(parts: _Parts, x: np.ndarray, vector: np.ndarray | None) -> tuple[np.
     lL = lM + np.einsum("si,sij->sj", np.einsum("si,sij->sj", lM * dr, Finv), parts.Mrr)
     b = np.einsum("sij,sj->si", R, right)
     grad = np.real(np.conj(phase)[:, None] * lL * b) @ parts.collect
-    bad = ~np.isfinite(gamma + np.sum(grad, axis=1))
-    if np.any(bad):
+    bad = ~np.isfinite(gamma + grad.sum(axis=1))
+    if bad.any():
         gamma = np.where(bad, np.nan, gamma)
         grad = np.where(bad[:, None], 0.0, grad)
     return gamma, grad, left, v, phase
@@ -735,12 +740,12 @@ def _align(
     for sl, full in parts.complex_blocks:
         wk, ak = w[:, sl], a[:, sl]
         if full:
-            scale = np.linalg.norm(wk, axis=1) * np.linalg.norm(ak, axis=1)
+            scale = _norm(wk) * _norm(ak)
             block = np.conj(wk)[:, :, None] * np.conj(ak)[:, None, :] * np.conj(c)[:, None, None]
             ok = scale > _TINY
             Q[ok, sl, sl] = block[ok] / scale[ok, None, None]
         else:
-            inner = c * np.sum(wk * ak, axis=1)
+            inner = c * (wk * ak).sum(axis=1)
             ok = np.abs(inner) > _TINY
             delta = np.conj(inner[ok]) / np.abs(inner[ok])
             Q[ok, sl, sl] = delta[:, None, None] * np.eye(sl.stop - sl.start)
@@ -765,7 +770,7 @@ def _newton(parts: _Parts, point: _Point, steps: int, limit: float) -> _Point:
     current = point
     for _ in range(steps):
         q, s, gamma = current.q, current.s, current.gamma
-        slope = gamma + s * np.sum(q * current.grad, axis=1)
+        slope = gamma + s * (q * current.grad).sum(axis=1)
         usable = np.isfinite(gamma) & (slope > 1e-3 * gamma)
         s_new = s - (s * gamma - 1) / np.where(usable, slope, 1.0)
         s_new = np.clip(np.where(usable, s_new, s), s / limit, s * limit)
@@ -838,7 +843,7 @@ def _descend(parts: _Parts, point: _Point, iterations: int) -> _Point:
             break
         # s(q) solves s gamma(s q) = 1: ds/dq = -s^2 grad / (gamma + s q . grad)
         q0, s0, g0, dg = best.q[rows], best.s[rows], best.gamma[rows], best.grad[rows]
-        slope = g0 + s0 * np.sum(q0 * dg, axis=1)
+        slope = g0 + s0 * (q0 * dg).sum(axis=1)
         usable = slope > 1e-3 * g0
         ds_dq = (
             np.where(usable[:, None], -(s0**2)[:, None] * dg, 0.0)
@@ -846,14 +851,14 @@ def _descend(parts: _Parts, point: _Point, iterations: int) -> _Point:
         )
         blocked = ((q0 >= 1) & (ds_dq < 0)) | ((q0 <= -1) & (ds_dq > 0))
         direction = np.where(blocked, 0.0, -ds_dq)
-        scale = np.max(np.abs(direction), axis=1)
+        scale = np.abs(direction).max(axis=1)
         moving = scale > 0
         # the step moves the largest coordinate by tau
         step = direction * (tau[rows] / np.maximum(scale, _TINY))[:, None]
         q1 = np.clip(q0 + step, -1.0, 1.0)
         # s at q1: the Newton step of the incumbent plus the first-order change with q
         newton = np.where(usable, (s0 * g0 - 1) / np.where(usable, slope, 1.0), 0.0)
-        s1 = s0 - newton + np.sum(ds_dq * (q1 - q0), axis=1)
+        s1 = s0 - newton + (ds_dq * (q1 - q0)).sum(axis=1)
         s1 = np.clip(s1, s0 / 1.1, 1.1 * s0)
         trial = _Point(parts.take(rows), q1, s1, best.vector[rows])
         better = best.keep(trial, rows)
@@ -934,7 +939,7 @@ def ascend(
     if unknown.size:
         zero = np.zeros(unknown.size)
         alone = _Point(tiled.take(unknown), np.zeros((unknown.size, m)), zero, None)
-        norm = np.sqrt(np.sum(np.abs(M[rows[unknown]]) ** 2, axis=(1, 2)))
+        norm = np.sqrt((np.abs(M[rows[unknown]]) ** 2).sum(axis=(1, 2)))
         fallback = 1 / np.maximum(norm, _TINY)
         s[unknown] = np.where(np.isfinite(alone.size), alone.size, fallback)
     point = _newton(tiled, _Point(tiled, q, s, None), 1, 2.0)
@@ -942,11 +947,11 @@ def ascend(
     # the best few starts of each matrix descend, where some start improved on the bound
     # given (elsewhere that bound already wins from every start)
     order = np.argsort(point.size.reshape(k, S), axis=0)[: min(_DESCENTS, k)]
-    promising = np.min(point.size.reshape(k, S), axis=0) < size0 * (1 - 1e-9)
+    promising = point.size.reshape(k, S).min(axis=0) < size0 * (1 - 1e-9)
     chosen = (order[:, promising] * S + np.flatnonzero(promising)).ravel()
     descended = _descend(tiled.take(chosen), point.take(chosen), iterations)
     point.keep(descended, chosen)
-    point = point.take(np.argmin(point.size.reshape(k, S), axis=0) * S + np.arange(S))
+    point = point.take(point.size.reshape(k, S).argmin(axis=0) * S + np.arange(S))
     better = np.isfinite(point.size) & (point.size < size0)
     new = np.zeros((S, N, N), complex)
     new[:, parts.r, parts.r] = (point.s[:, None] * point.q)[:, parts.real_owner]
@@ -954,7 +959,7 @@ def ascend(
     new[:, parts.c[:, None], parts.c[None, :]] = _unit(parts, point) / safe[:, None, None]
     # A candidate whose complex part did not normalise (a zero direction: 0 / 0) is no
     # perturbation: never a bound, and kept out of the SVD below, which would not converge.
-    finite = np.all(np.isfinite(new), axis=(1, 2))
+    finite = np.isfinite(new).all(axis=(1, 2))
     better &= finite
     new[~finite] = 0.0
     better &= _singular(M, new)
@@ -994,7 +999,7 @@ def _singular(M: np.ndarray, delta: np.ndarray) -> np.ndarray:
     N = M.shape[-1]
     residual = np.linalg.svd(np.eye(N) - M @ delta, compute_uv=False)[:, -1]
     # the scale of I - M Delta's rounding errors (Frobenius norms bound the spectral ones)
-    size = np.sqrt(np.sum(np.abs(M) ** 2, axis=(1, 2)) * np.sum(np.abs(delta) ** 2, axis=(1, 2)))
+    size = np.sqrt((np.abs(M) ** 2).sum(axis=(1, 2)) * (np.abs(delta) ** 2).sum(axis=(1, 2)))
     return residual <= 1e-9 * (1 + size)
 
 
@@ -1037,7 +1042,7 @@ def _real_eigen(
     rows = np.flatnonzero(~ok)
     if rows.size:
         ev, V = np.linalg.eig(A[rows])
-        k = np.argmin(np.abs(ev - target[rows, None]), axis=1)
+        k = np.abs(ev - target[rows, None]).argmin(axis=1)
         idx = np.arange(rows.size)
         lam[rows], right[rows] = ev[idx, k], V[idx, :, k]
         left[rows] = _left_eigenvector(V, k)
@@ -1052,7 +1057,7 @@ def _tracked_eigen(
     it converged (both residuals within 1e-13 of ||A||_F, w . v well away from 0)."""
     S, n, _ = A.shape
     eye = np.eye(n)
-    norm = np.sqrt(np.sum(np.abs(A) ** 2, axis=(1, 2)))
+    norm = np.sqrt((np.abs(A) ** 2).sum(axis=(1, 2)))
     # a zero matrix (no eigenvalue to track) is left to eig, as identity here
     zero = ~(norm > 0)
     A = np.where(zero[:, None, None], eye, A)
@@ -1069,19 +1074,19 @@ def _tracked_eigen(
                 B = np.linalg.inv(A - shift[:, None, None] * eye)
                 for _ in range(2):
                     v = (B @ v[:, :, None])[:, :, 0]
-                    v /= np.sqrt(np.sum(np.abs(v) ** 2, axis=1, keepdims=True))
+                    v /= np.sqrt((np.abs(v) ** 2).sum(axis=1, keepdims=True))
                     w = (w[:, None, :] @ B)[:, 0, :]
-                    w /= np.sqrt(np.sum(np.abs(w) ** 2, axis=1, keepdims=True))
+                    w /= np.sqrt((np.abs(w) ** 2).sum(axis=1, keepdims=True))
                 Av = (A @ v[:, :, None])[:, :, 0]
-                wv = np.sum(w * v, axis=1)
-                lam = np.sum(w * Av, axis=1) / wv
+                wv = (w * v).sum(axis=1)
+                lam = (w * Av).sum(axis=1) / wv
                 shift = np.where(np.isfinite(lam), lam + offset, shift)
         except np.linalg.LinAlgError:
             return lam, v, w, np.zeros(S, dtype=bool)
         wA = (w[:, None, :] @ A)[:, 0, :]
         residual = np.maximum(
-            np.linalg.norm(Av - lam[:, None] * v, axis=1),
-            np.linalg.norm(wA - lam[:, None] * w, axis=1),
+            _norm(Av - lam[:, None] * v),
+            _norm(wA - lam[:, None] * w),
         )
         ok = ~zero & np.isfinite(lam) & (residual <= 1e-13 * norm) & (np.abs(wv) > 1e-6)
         left = w / np.where(ok, wv, 1.0)[:, None]
@@ -1102,16 +1107,16 @@ def _make_real(
         # rows already real stay, and rows whose eigenvector breaks down (gradient not finite);
         # the others take the step, at most 0.5 in any coordinate
         with np.errstate(over="ignore", invalid="ignore"):
-            gg = np.sum(gi**2, axis=1)
+            gg = (gi**2).sum(axis=1)
         need = (np.abs(lam.imag) > 1e-13 * np.abs(lam)) & np.isfinite(gg)
         gi = np.where(need[:, None], gi, 0.0)
         step = (
             np.where(need, lam.imag / np.maximum(np.where(need, gg, 1.0), _TINY), 0.0)[:, None] * gi
         )
-        step /= np.maximum(1.0, 2 * np.max(np.abs(step), axis=1, keepdims=True))
+        step /= np.maximum(1.0, 2 * np.abs(step).max(axis=1, keepdims=True))
         q = np.clip(q - step, -1.0, 1.0)
     lam, _ = _real_eigen(Mrr, q, collect, lam)
-    top = np.max(np.abs(q), axis=1)
+    top = np.abs(q).max(axis=1)
     top = np.where(top > 0, top, 1.0)
     return q / top[:, None], lam / top
 
@@ -1148,7 +1153,7 @@ def _ascend_real(
         # the real eigenvalue is often largest on an edge or face of the box, where some values
         # are interior: the midpoints of the edges and faces start too
         grid = np.array(np.meshgrid(*[[-1.0, 0.0, 1.0]] * m, indexing="ij")).reshape(m, -1).T
-        sides = grid[(np.max(np.abs(grid), axis=1) == 1) & np.any(grid == 0, axis=1)]
+        sides = grid[(np.abs(grid).max(axis=1) == 1) & (grid == 0).any(axis=1)]
         q = np.concatenate([q, np.repeat(sides, S, axis=0)])
     k = q.shape[0] // S
     rows = np.tile(np.arange(S), k)
@@ -1156,7 +1161,7 @@ def _ascend_real(
     # the eigenvalue followed: the given one, else the one closest to the positive real axis
     ev = np.linalg.eigvals((q @ collect.T)[:, :, None] * Mt)
     score = np.real(ev) - 10 * np.abs(np.imag(ev))
-    lam = ev[np.arange(rows.size), np.argmax(score, axis=1)]
+    lam = ev[np.arange(rows.size), score.argmax(axis=1)]
     lam = np.where(known[rows] & (np.arange(rows.size) < S), np.tile(lower, k) + 0j, lam)
     q, lam = _make_real(Mt, q, lam, collect, _REAL_FIRST_STEPS)
 
@@ -1181,9 +1186,9 @@ def _ascend_real(
         blocked = ((qa >= 1) & (gr > 0)) | ((qa <= -1) & (gr < 0))
         gi_f = np.where(blocked, 0.0, gi)
         gr_f = np.where(blocked, 0.0, gr)
-        along = np.sum(gr_f * gi_f, axis=1) / np.maximum(np.sum(gi_f**2, axis=1), _TINY)
+        along = (gr_f * gi_f).sum(axis=1) / np.maximum((gi_f**2).sum(axis=1), _TINY)
         d = gr_f - along[:, None] * gi_f
-        scale = np.max(np.abs(d), axis=1)
+        scale = np.abs(d).max(axis=1)
         moving = scale > 1e-14 * np.abs(lam_a)
         q1 = np.clip(qa + d * (tau[active] / np.maximum(scale, _TINY))[:, None], -1.0, 1.0)
         q1, lam1 = _make_real(Mt[active], q1, lam_a, collect, 3)
@@ -1193,7 +1198,7 @@ def _ascend_real(
         best[take], best_q[take] = v1[better], q1[better]
         tau[active] = np.where(better, np.minimum(1.5 * tau[active], 0.5), 0.2 * tau[active])
         active = active[moving & (tau[active] > 1e-6)]
-    pick = np.argmax(best.reshape(k, S), axis=0) * S + np.arange(S)
+    pick = best.reshape(k, S).argmax(axis=0) * S + np.arange(S)
     value_new, q_new = best[pick], best_q[pick]
     better = value_new > lower
     new = np.zeros((S, N, N), complex)

@@ -1150,6 +1150,12 @@ def _kink_stage(
     return best, best_bound, settled, current, smoothing
 
 
+def _norm(X: np.ndarray, axis: int | tuple[int, int]) -> np.ndarray:
+    """np.linalg.norm(X, axis=axis) (2-norm of vectors, Frobenius of matrices): its own sum,
+    the same to the last bit, without its per-call overhead."""
+    return np.sqrt(np.add.reduce((X.conj() * X).real, axis=axis))
+
+
 def _largest_gram(M: np.ndarray) -> np.ndarray:
     """sigma_max(M)^2 for a stack (S, N, N): the top eigenvalue of M^H M."""
     gram = np.conj(np.swapaxes(M, -1, -2)) @ M
@@ -1244,13 +1250,13 @@ def _certify(M: np.ndarray, D: np.ndarray, G: np.ndarray, claimed: np.ndarray) -
     gamma = 4 * (N + 2) * np.finfo(float).eps
     base = np.maximum(claimed, 0.0)
     out = np.full(S, np.inf)
-    todo = np.flatnonzero(np.isfinite(base) & np.all(np.isfinite(A), axis=(1, 2)))
+    todo = np.flatnonzero(np.isfinite(base) & np.isfinite(A).all(axis=(1, 2)))
     # D itself must be positive definite, beyond its rounding (equilibrated by its diagonal)
     d = np.real(np.einsum("sii->si", D[todo]))
-    definite = np.all(d > 0, axis=1)
+    definite = (d > 0).all(axis=1)
     scale = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
     De = scale[:, :, None] * D[todo] * scale[:, None, :]
-    dense = np.flatnonzero(definite & np.any(np.abs(De - np.eye(N) * De) > 0, axis=(1, 2)))
+    dense = np.flatnonzero(definite & (np.abs(De - np.eye(N) * De) > 0).any(axis=(1, 2)))
     if dense.size:
         smallest = np.linalg.eigvalsh(hermitian(De[dense]))
         definite[dense] = smallest[:, 0] > gamma * N
@@ -1264,15 +1270,13 @@ def _certify(M: np.ndarray, D: np.ndarray, G: np.ndarray, claimed: np.ndarray) -
             t = base[todo] * (1 + margin) + margin * _FLOOR
             F = t[:, None, None] * D[todo] - A[todo]
             diagonal = np.real(np.einsum("sii->si", F))
-            positive = np.all(diagonal > 0, axis=1)
+            positive = (diagonal > 0).all(axis=1)
             scale = 1.0 / np.sqrt(np.where(diagonal > 0, diagonal, 1.0))
             Fs = scale[:, :, None] * F * scale[:, None, :]
             error = (
                 scale[:, :, None] * (t[:, None, None] * aD[todo] + size[todo]) * scale[:, None, :]
             )
-            allowance = gamma * (
-                np.linalg.norm(error, axis=(1, 2)) + np.linalg.norm(Fs, axis=(1, 2))
-            )
+            allowance = gamma * (_norm(error, (1, 2)) + _norm(Fs, (1, 2)))
             smallest = np.linalg.eigvalsh(np.where(positive[:, None, None], Fs, np.eye(N)))[:, 0]
             passed = positive & (smallest >= allowance)
             out[todo[passed]] = t[passed]
@@ -1293,7 +1297,7 @@ def _certify(M: np.ndarray, D: np.ndarray, G: np.ndarray, claimed: np.ndarray) -
         T = U / np.sqrt(np.where(ok[:, None], w, 1.0))[:, None, :]
         C = np.conj(np.swapaxes(T, 1, 2)) @ Ae @ T
         C = hermitian(C)
-        ok &= np.all(np.isfinite(C), axis=(1, 2))
+        ok &= np.isfinite(C).all(axis=(1, 2))
         top = np.linalg.eigvalsh(np.where(ok[:, None, None], C, np.eye(N)))[:, -1]
         again = np.full(S, np.inf)
         again[todo] = np.where(ok, np.maximum(top, 0.0), np.inf)
@@ -1398,7 +1402,7 @@ def _power_iteration(
             for rows in (slice(0, half), slice(half, S))
         ]
         low, delta, fixed = (np.concatenate(x) for x in zip(*parts, strict=True))
-    ok = np.isfinite(low) & (low >= 0) & np.all(np.isfinite(delta), axis=(1, 2))
+    ok = np.isfinite(low) & (low >= 0) & np.isfinite(delta).all(axis=(1, 2))
     return np.where(ok, low, 0.0), np.where(ok[:, None, None], delta, 0), fixed
 
 
@@ -1464,10 +1468,10 @@ def _meet_exact(
     norms = []
     for blk in structure.blocks:
         sl = blk.slots
-        aa = np.maximum(np.sum(np.abs(a[:, sl]) ** 2, axis=1), _TINY)
-        av = np.sum(np.conj(a[:, sl]) * v[:, sl], axis=1) * safe_beta / aa
+        aa = np.maximum((np.abs(a[:, sl]) ** 2).sum(axis=1), _TINY)
+        av = (np.conj(a[:, sl]) * v[:, sl]).sum(axis=1) * safe_beta / aa
         if blk.kind == "full":
-            size = np.linalg.norm(v[:, sl], axis=1) * safe_beta / np.sqrt(aa)
+            size = _norm(v[:, sl], 1) * safe_beta / np.sqrt(aa)
             outer = v[:, sl, None] * np.conj(a[:, None, sl])
             Q[:, sl, sl] = outer * (safe_beta / aa / np.maximum(size, 1.0))[:, None, None]
         else:
@@ -1500,8 +1504,8 @@ def _meet_exact(
     size = np.where(block_real, norms / safe_beta[:, None], norms / np.abs(safe_mu)[:, None])
     if r.size:
         delta[:, r[:, None], r[None, :]] = Dr
-    largest = np.max(size, axis=1)
-    ok &= usable & np.isfinite(largest) & (largest > 0) & np.all(np.isfinite(delta), axis=(1, 2))
+    largest = size.max(axis=1)
+    ok &= usable & np.isfinite(largest) & (largest > 0) & np.isfinite(delta).all(axis=(1, 2))
     delta[~ok] = 0
     return np.where(ok, 1.0 / np.maximum(largest, _TINY), 0.0), delta
 
@@ -1514,17 +1518,17 @@ def _eigenvalue_near(
     Returns the eigenvalue (S,) and where it converged (residual below 1e-10 of its modulus).
     """
     n = L.shape[-1]
-    z = z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), _TINY)
+    z = z / np.maximum(_norm(z, 1)[:, None], _TINY)
     shifted = L - (shift * (1 + 1e-9))[:, None, None] * np.eye(n)
     try:
         for _ in range(iterations):
             z = np.linalg.solve(shifted, z[:, :, None])[:, :, 0]
-            z /= np.maximum(np.linalg.norm(z, axis=1, keepdims=True), _TINY)
+            z /= np.maximum(_norm(z, 1)[:, None], _TINY)
     except np.linalg.LinAlgError:  # an exactly singular shift: the eigenvalue is the shift
         ev = np.linalg.eigvals(L)
-        near = ev[np.arange(len(ev)), np.argmin(np.abs(ev - shift[:, None]), axis=1)]
+        near = ev[np.arange(len(ev)), np.abs(ev - shift[:, None]).argmin(axis=1)]
         return near, np.isfinite(near)
     Lz = np.einsum("sij,sj->si", L, z)
-    value = np.sum(np.conj(z) * Lz, axis=1)
-    residual = np.linalg.norm(Lz - value[:, None] * z, axis=1)
+    value = (np.conj(z) * Lz).sum(axis=1)
+    residual = _norm(Lz - value[:, None] * z, 1)
     return value, np.isfinite(value) & (residual <= 1e-10 * np.abs(value))
