@@ -754,7 +754,7 @@ def _trust_region_shift(curv: np.ndarray, Ug: np.ndarray, radius: np.ndarray) ->
     """
     nu = np.zeros(len(curv))
     with np.errstate(all="ignore"):
-        rows = np.flatnonzero(((Ug / curv) ** 2).sum(axis=1) > radius**2)
+        rows = (((Ug / curv) ** 2).sum(axis=1) > radius**2).nonzero()[0]
         c, u2, r = curv[rows], Ug[rows] ** 2, radius[rows]
         x = np.zeros(rows.size)
         for _ in range(30):
@@ -881,7 +881,7 @@ def minimise_bound(
     else:
         grad, curv, U = terms.grad.copy(), terms.curv.copy(), terms.U.copy()
         ok, units = terms.ok.copy(), terms.units.copy()
-        fresh = np.flatnonzero(~terms.known)
+        fresh = (~terms.known).nonzero()[0]
         if fresh.size:
             formed = reduced(eig.take(fresh), level[fresh], frame.take(fresh))
             grad[fresh], curv[fresh], U[fresh], ok[fresh], units[fresh] = formed
@@ -921,9 +921,9 @@ def minimise_bound(
         finished = done | stop | (iteration == max_steps)
         if finished.any():
             at = index[finished]
-            out.put(at, current.take(np.flatnonzero(finished)))
+            out.put(at, current.take(finished.nonzero()[0]))
             out_bound[at] = cert[finished]
-            out_eig.put(at, now.take(np.flatnonzero(finished)))
+            out_eig.put(at, now.take(finished.nonzero()[0]))
             out_terms.grad[at], out_terms.curv[at], out_terms.U[at] = (
                 grad[finished],
                 curv[finished],
@@ -953,8 +953,8 @@ def minimise_bound(
                     radius,
                 )
             )
-            current = current.take(np.flatnonzero(moving))
-            now = now.take(np.flatnonzero(moving))
+            current = current.take(moving.nonzero()[0])
+            now = now.take(moving.nonzero()[0])
         nu = _trust_region_shift(curv, Ug, radius)
         damped = curv + nu[:, None]
         scaled = -np.einsum("sij,sj->si", U, Ug / damped)
@@ -972,7 +972,7 @@ def minimise_bound(
         ratio = np.where(model > 0, fall / np.maximum(model, _TINY), -1.0)
         accept = (ratio >= _ACCEPT) & np.isfinite(trial_value)
         longer = accept & (scale == 1.0) & (fall > _EXTEND * model)
-        rows = np.flatnonzero(longer)
+        rows = longer.nonzero()[0]
         factor = 1.0
         reach = np.abs(step[:, : n_d - 1]).max(axis=1, initial=0.0)
         for _ in range(_EXTENSIONS):
@@ -981,7 +981,7 @@ def minimise_bound(
                 break
             factor *= 2.0
             far, far_eig, far_value = trial_at(rows, factor, step, current, Ma, level)
-            gain = np.flatnonzero(far_value < trial_value[rows])
+            gain = (far_value < trial_value[rows]).nonzero()[0]
             if gain.size == 0:
                 break
             take = rows[gain]
@@ -996,7 +996,7 @@ def minimise_bound(
         radius = np.where(ratio < _SHRINK, _SHRINK * np.minimum(radius, length), radius)
         grow = (ratio > _GROW) & (length >= 0.9 * radius)
         radius = np.where(grow, 2.0 * radius, radius)
-        keep = np.flatnonzero(accept)
+        keep = accept.nonzero()[0]
         if keep.size:
             current.put(keep, trial.take(keep))
             kept = new.take(keep)
