@@ -843,6 +843,8 @@ def _bounds(
             frame.put(take, found.take(np.flatnonzero(better)))
             bound[take] = found_bound[better]
             trusted[rows] = np.where(better, settled, trusted[rows])
+            if take.size == 0:
+                continue
             # the lower bound read off the new point: where it meets the upper bound, done
             upper = np.sqrt(np.maximum(bound[take], 0.0))
             at = None if found_eig is None else found_eig.take(np.flatnonzero(better))
