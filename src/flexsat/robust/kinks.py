@@ -42,6 +42,7 @@ import numpy as np
 from flexsat.robust.newton import (
     Eigen,
     Frame,
+    _bloch,
     d_floors,
     derivative_forms,
     evaluate,
@@ -58,6 +59,7 @@ __all__ = [
     "cluster_multiplier",
     "dual_bound",
     "minimise_cluster",
+    "pair_proved",
     "proved",
     "traceless",
 ]
@@ -67,6 +69,8 @@ _TINY = 1e-300
 # relative regularisation of the multipliers in the KKT systems
 _PSD = 1e-6
 _STABILISE = 1e-8
+# pair_proved tries every subset of the D parameters' half-spaces: up to 2^this of them
+_PAIR_PARAMETERS = 8
 
 
 def traceless(p: int) -> np.ndarray:
@@ -361,6 +365,97 @@ def proved(
     bound = eig.certified if bound is None else bound
     with np.errstate(invalid="ignore"):
         return psd & (bound - gamma + residual <= 2 * tol * np.abs(bound))
+
+
+def pair_proved(
+    M: np.ndarray,
+    scalings: Scalings,
+    frame: Frame,
+    eig: Eigen,
+    tol: float,
+    bound: np.ndarray | None = None,
+) -> np.ndarray:
+    """Whether some multiplier on the top two eigenvectors proves ``bound`` optimal within
+    ``tol`` on mu, for diagonal scalings: the dual test of :func:`proved` with the best such
+    multiplier instead of a given one.
+
+    A multiplier on the pair is Y = (I + n . sigma) / 2 with a Bloch vector |n| <= 1 (Y >= 0,
+    trace 1). With W = U Y U^H (U the pair in M's coordinates), every G condition
+    tr(W dA/dG_l) = 0 and every D parameter's tr(E_k M W M^H) - t tr(E_k W) >= 0 (E_k >= 0:
+    diagonal scalings) give lambda(D, G) >= t for every D > 0 and G (weak duality, module
+    docstring). Each is affine in n: an equality or a half-space. So t = (1 - 2 tol) bound is
+    proved exactly where the least |n| meeting them is at most 1: the projection of 0 on that
+    polyhedron, found by trying every set of active half-spaces (a few D parameters).
+
+    Parameters
+    ----------
+    M : ndarray, shape (S, N, N)
+        The matrices.
+    scalings : Scalings
+        The structure's D and G basis, diagonal.
+    frame : Frame
+        The point (balanced coordinates).
+    eig : Eigen
+        The balanced matrix's eigen-decomposition there.
+    tol : float
+        Relative accuracy on mu.
+    bound : ndarray, shape (S,), optional
+        The bound on mu^2 to prove (default the point's own, ``eig.certified``).
+
+    Returns
+    -------
+    ndarray of bool, shape (S,)
+        False also where the test does not apply (full Hermitian scalings, N < 2, a
+        non-finite point, or more D parameters than :data:`_PAIR_PARAMETERS`).
+    """
+    S, N, _ = M.shape
+    n_d, n_g = scalings.n_d, scalings.n_g
+    if not scalings.diagonal or N < 2 or n_d > _PAIR_PARAMETERS or S == 0:
+        return np.zeros(S, dtype=bool)
+    bound = eig.certified if bound is None else bound
+    t = (1.0 - 2.0 * tol) * bound
+    V = eig.V[:, :, N - 2 :]
+    U = frame.Linv[:, :, None] * V
+    MU = M @ U
+    # the half-spaces c + b . n >= 0 of the D parameters, and the G conditions c + b . n = 0
+    c_p, b_p = _bloch(scalings.d_forms(MU, MU))
+    c_q, b_q = _bloch(scalings.d_forms(U, U))
+    c = c_p - t[:, None] * c_q
+    b = b_p - t[:, None, None] * b_q
+    if n_g:
+        c_g, b_g = _bloch(1j * (scalings.g_forms(U, MU) - scalings.g_forms(MU, U)))
+    else:
+        c_g, b_g = np.zeros((S, 0)), np.zeros((S, 0, 3))
+    with np.errstate(all="ignore"):
+        scale = np.maximum(np.max(np.abs(c), axis=1), np.max(np.abs(b), axis=(1, 2)))
+        scale_g = np.max(np.abs(b_g), axis=(1, 2), initial=0.0)
+        scale_g = np.maximum(scale_g, np.max(np.abs(c_g), axis=1, initial=0.0))
+        c, b = c / scale[:, None], b / scale[:, None, None]
+        g_ok = scale_g > 0
+        c_g = np.where(g_ok[:, None], c_g / np.where(g_ok, scale_g, 1.0)[:, None], 0.0)
+        b_g = np.where(g_ok[:, None, None], b_g / np.where(g_ok, scale_g, 1.0)[:, None, None], 0.0)
+    # every subset of active half-spaces (rows of zeros where inactive): the least-norm n of
+    # the active equalities, kept where it is consistent and meets the other half-spaces
+    active = (np.arange(2**n_d)[:, None] >> np.arange(n_d)) & 1  # (subsets, n_d)
+    A = np.concatenate(
+        [
+            np.broadcast_to(b_g[:, None], (S, len(active), n_g, 3)),
+            b[:, None] * active[None, :, :, None],
+        ],
+        axis=2,
+    )
+    rhs = np.concatenate(
+        [np.broadcast_to(-c_g[:, None], (S, len(active), n_g)), -c[:, None] * active[None]], axis=2
+    )
+    finite = np.all(np.isfinite(A), axis=(1, 2, 3)) & np.all(np.isfinite(rhs), axis=(1, 2))
+    A = np.where(finite[:, None, None, None], A, 0.0)
+    rhs = np.where(finite[:, None, None], rhs, 0.0)
+    n = np.einsum("sjik,sjk->sji", np.linalg.pinv(A), rhs)  # (S, subsets, 3)
+    slack = 1e-12
+    consistent = np.all(np.abs(np.einsum("sjki,sji->sjk", A, n) - rhs) <= slack, axis=2)
+    inside = np.all(c[:, None] + np.einsum("ski,sji->sjk", b, n) >= -slack, axis=2)
+    size = np.where(consistent & inside, np.sum(n**2, axis=2), np.inf)
+    return finite & np.isfinite(t) & (np.min(size, axis=1) <= 1.0)
 
 
 def _solve_kkt(kkt: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -59,7 +59,7 @@ from threadpoolctl import ThreadpoolController
 from flexsat.robust.blocks import BlockStructure, block_structure
 from flexsat.robust.centres import minimise_by_centres
 from flexsat.robust.gevp import minimise_by_dinkelbach
-from flexsat.robust.kinks import cluster_multiplier, minimise_cluster, proved
+from flexsat.robust.kinks import cluster_multiplier, minimise_cluster, pair_proved, proved
 from flexsat.robust.lower import ascend, lower_bound
 from flexsat.robust.newton import (
     Eigen,
@@ -137,6 +137,11 @@ _REAL_LOOSE = 0.1
 # no bound ends looser than those stages would make it by more than this)
 _DINKELBACH_GAP = 1e-5
 _DINKELBACH_SIZE = 100_000
+# the cluster stage on the final diagonal layout: the rows its first SQP round leaves get
+# Dinkelbach's method, _CLUSTER_LEVELS levels a round for at most _CLUSTER_ROUNDS rounds, each
+# followed by the dual test with the best multiplier on the top pair
+_CLUSTER_LEVELS = 2
+_CLUSTER_ROUNDS = 2
 
 
 @dataclass(frozen=True)
@@ -1010,7 +1015,10 @@ def _cluster_stage(
 
     ``lower`` (local rows -> their lower bounds on mu, improved on the first call): the rows
     that the first SQP round leaves unsettled, and those going to the smoothing, stop where
-    their bound is within tol / 2 of it (not settled by the dual test, but by the gap).
+    their bound is within tol / 2 of it (not settled by the dual test, but by the gap). With
+    it (the final diagonal layout), the rows that the first SQP round leaves go to
+    Dinkelbach's method instead of the Newton split, the second round and the smoothing
+    (:func:`_by_dinkelbach`), where its Newton systems are small (``_DINKELBACH_SIZE``).
     """
     S = M.shape[0]
     best = frame.copy()
@@ -1043,6 +1051,13 @@ def _cluster_stage(
         rows = _unmet(rows[~shown], best_bound, lower, tol)
         if rows.size == 0 or attempt == _KINK_ROUNDS - 1:
             break
+        if (
+            lower is not None
+            and (basis.n_d + basis.n_g) ** 2 * M.shape[-1] ** 2 <= _DINKELBACH_SIZE
+        ):
+            rows = _by_dinkelbach(M, basis, rows, best, best_bound, settled, lower, tol)
+            if rows.size == 0:
+                return best, best_bound, settled, None
         # where the pair should split (an indefinite multiplier) or the SQP did not settle:
         # Newton's method without the kink test from the better point
         r = minimise_bound(M[rows], basis, best.take(rows), _decrement(tol), steps, _SPLIT)
@@ -1084,6 +1099,48 @@ def _unmet(
         return rows
     upper = np.sqrt(np.maximum(bound[rows], 0.0))
     return rows[~(upper - lower(rows) <= 0.5 * tol * upper)]
+
+
+def _by_dinkelbach(
+    M: np.ndarray,
+    basis: Scalings,
+    rows: np.ndarray,
+    best: Frame,
+    best_bound: np.ndarray,
+    settled: np.ndarray,
+    lower: Callable[[np.ndarray], np.ndarray],
+    tol: float,
+) -> np.ndarray:
+    """The cluster stage's rows that its SQP round left, by Dinkelbach's method (diagonal
+    scalings, in place on ``best``, ``best_bound`` and ``settled``); returns the rows left.
+
+    The interior-point method sees no kinks: from the SQP's better point, _CLUSTER_LEVELS
+    levels bring the bound to about 1e-7 of the optimum, where a Newton split, a second SQP
+    round and the smoothing continuation took several times as long (their steps are at a
+    kink, or follow an optimum approached only as a D block -> 0). A round's point is kept
+    where its bound (on mu^2, certified by :func:`evaluate`) is lower; the rows it brings
+    within tol / 2 of their lower bound ``lower(rows)`` are done, and those that the dual test
+    with the best multiplier on the top pair (:func:`pair_proved`) shows optimal within tol
+    are settled. The others get another round, _CLUSTER_ROUNDS at most; the rows left then go
+    on to the Newton split, the second SQP round and the smoothing from there (an optimum
+    approached only as a D block -> 0 from far above, where each level moves D by a bounded
+    factor: a drive angle's 8 x 8 repeated real scalar).
+    """
+    for _ in range(_CLUSTER_ROUNDS):
+        D0, G0 = best.take(rows).matrices()
+        _, D, G = minimise_by_dinkelbach(M[rows], basis, D0, G0, lower(rows), tol, _CLUSTER_LEVELS)
+        at = frame_from(D, G, basis)
+        eig = evaluate(M[rows], at)
+        gain = eig.certified < best_bound[rows]
+        best.put(rows[gain], at.take(np.flatnonzero(gain)))
+        best_bound[rows[gain]] = eig.certified[gain]
+        # (a multiplier's bound holds whatever the point: it proves the better bound kept)
+        shown = pair_proved(M[rows], basis, at, eig, tol, best_bound[rows])
+        settled[rows[shown]] = True
+        rows = _unmet(rows[~shown], best_bound, lower, tol)
+        if rows.size == 0:
+            break
+    return rows
 
 
 def _kink_stage(
