@@ -23,7 +23,11 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
    perturbation read off the optimum's eigenvector meets it (then the bound is mu). With
    diagonal scalings, the kink rows that a first SQP round leaves unsettled get the cheap
    lower bound (power iteration, then the ascent over real parameters) before the dearer
-   rounds, and stop where the bound is within tol / 2 of it. With full Hermitian scalings
+   rounds, and stop where the bound is within tol / 2 of it; on the final diagonal layout
+   those rounds are Dinkelbach's method (:mod:`flexsat.robust.gevp`), settled where the dual
+   test with the best multiplier on the top pair (:func:`flexsat.robust.kinks.pair_proved`)
+   proves its point, the smoothing continuation only for what it leaves. With full Hermitian
+   scalings
    (small structures: K^2 N^2 <= 1e5), the rows Newton's method leaves go first to Dinkelbach's
    method over a primal-dual interior-point method (:mod:`flexsat.robust.gevp`), which does
    not stall at kinks or clusters; those it brings within 1e-5 of their lower bound are done,
