@@ -451,9 +451,13 @@ def pair_proved(
     A = np.where(finite[:, None, None, None], A, 0.0)
     rhs = np.where(finite[:, None, None], rhs, 0.0)
     n = np.einsum("sjik,sjk->sji", np.linalg.pinv(A), rhs)  # (S, subsets, 3)
-    slack = 1e-12
-    consistent = np.all(np.abs(np.einsum("sjki,sji->sjk", A, n) - rhs) <= slack, axis=2)
-    inside = np.all(c[:, None] + np.einsum("ski,sji->sjk", b, n) >= -slack, axis=2)
+    consistent = np.all(np.abs(np.einsum("sjki,sji->sjk", A, n) - rhs) <= 1e-12, axis=2)
+    # a half-space may be missed by rounding only, relative to its t tr(E_k W) (so that a D
+    # parameter on which W nearly vanishes cannot hide a ratio far below t)
+    with np.errstate(all="ignore"):
+        weight = (t / scale)[:, None, None] * (c_q[:, None] + np.einsum("ski,sji->sjk", b_q, n))
+    room = 1e-9 * np.abs(weight) + 1e-15
+    inside = np.all(c[:, None] + np.einsum("ski,sji->sjk", b, n) >= -room, axis=2)
     size = np.where(consistent & inside, np.sum(n**2, axis=2), np.inf)
     return finite & np.isfinite(t) & (np.min(size, axis=1) <= 1.0)
 
