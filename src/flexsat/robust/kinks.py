@@ -194,7 +194,6 @@ def minimise_cluster(
     tol: float,
     max_steps: int,
     prove: float | None = None,
-    leave: int = 0,
 ) -> ClusterResult:
     """Minimise lambda_max where the top ``p`` eigenvalues meet at the optimum, by sequential
     quadratic programming on the cluster's model (module docstring).
@@ -221,10 +220,6 @@ def minimise_cluster(
     prove : float, optional
         Also stop a row, as converged, once the dual test (:func:`proved`) shows its point
         optimal within this relative accuracy on mu.
-    leave : int, optional
-        Stop once no more than this many rows are still iterating (returned unconverged, at
-        their best points): a step's cost is then nearly fixed, whatever the row count, and a
-        caller may have a cheaper way for a few rows.
 
     Returns
     -------
@@ -326,8 +321,6 @@ def minimise_cluster(
             sub, evaluated, sane, evaluate(M[back], current.take(back)) if back.size else None
         )
         rows, sub = rows[keep], sub.take(np.flatnonzero(keep))
-        if rows.size <= leave:
-            break
     return ClusterResult(best_bound, best, best_Y, converged)
 
 

@@ -146,9 +146,6 @@ _DINKELBACH_SIZE = 100_000
 # followed by the dual test with the best multiplier on the top pair
 _CLUSTER_LEVELS = 2
 _CLUSTER_ROUNDS = 2
-# and its first SQP round stops once this many rows or fewer are still iterating (a step costs
-# ~0.4 ms then, whatever the count; today's stack: 11 of 16 steps on 2-4 rows)
-_SQP_LEAVE = 4
 
 
 @dataclass(frozen=True)
@@ -1036,12 +1033,7 @@ def _cluster_stage(
     # with dense D blocks the cluster conditions are nearly dependent and the SQP makes no
     # headway (eosat: none of 130 kinks converged): the smoothing alone
     rows = np.arange(S)
-    # Dinkelbach's method for what the first SQP round leaves (final diagonal layout, small
-    # Newton systems), which then stops once _SQP_LEAVE rows or fewer are still iterating
-    small = (basis.n_d + basis.n_g) ** 2 * M.shape[-1] ** 2 <= _DINKELBACH_SIZE
-    by_levels = lower is not None and small
     for attempt in range(_KINK_ROUNDS if basis.diagonal else 0):
-        leave = _SQP_LEAVE if by_levels and attempt == 0 else 0
         # the cluster: the eigenvalues within _KINK of the top, at least two, and no more than
         # the parameters can hold together (p^2 - 1 conditions)
         lam = evaluate(M[rows], best.take(rows)).lam
@@ -1053,9 +1045,7 @@ def _cluster_stage(
         for p in np.unique(size):
             part = np.flatnonzero(size == p)
             r = rows[part]
-            c = minimise_cluster(
-                M[r], basis, best.take(r), int(p), _KINK_TOL, _KINK_STEPS, tol, leave
-            )
+            c = minimise_cluster(M[r], basis, best.take(r), int(p), _KINK_TOL, _KINK_STEPS, tol)
             gain = c.bound < best_bound[r]
             best.put(r[gain], c.frame.take(np.flatnonzero(gain)))
             best_bound[r[gain]] = c.bound[gain]
@@ -1065,7 +1055,10 @@ def _cluster_stage(
         rows = _unmet(rows[~shown], best_bound, lower, tol)
         if rows.size == 0 or attempt == _KINK_ROUNDS - 1:
             break
-        if by_levels:
+        if (
+            lower is not None
+            and (basis.n_d + basis.n_g) ** 2 * M.shape[-1] ** 2 <= _DINKELBACH_SIZE
+        ):
             rows = _by_dinkelbach(M, basis, rows, best, best_bound, settled, lower, tol)
             if rows.size == 0:
                 return best, best_bound, settled, None
