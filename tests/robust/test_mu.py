@@ -267,16 +267,14 @@ def test_real_part_closing_the_loop_exactly_is_not_a_crash():
     assert bounds.lower <= bounds.upper <= bounds.lower * (1 + 1e-6)
 
 
-def test_full_hermitian_and_diagonal_scalings_on_a_drive_angle_are_certified():
-    """A user's loop with a solar-array drive angle (a repeated real scalar of 8 beside one of
-    2, M(j 26.4687 rad/s) of its robust-stability channels, stored). Full Hermitian D, G on
-    repeated real scalars contain the diagonal ones, so their optimum can only be smaller; the
-    full solve stopped at 1.290 where the diagonal one proved 0.993 (its centres, from the
-    diagonal layout's point, are now among the full solve's candidates). The diagonal solve
-    now goes further, to 0.8875 (the cluster stage's Dinkelbach levels and the smoothing from
-    their point, on its final diagonal layout), which the full solve, whose first diagonal
-    layout keeps the older path, does not reach (0.9928). Both certified: each bound passes
-    the LMI with its own D, G (numpy's eigvalsh)."""
+def test_full_hermitian_scalings_are_never_looser_than_diagonal_ones():
+    """Full Hermitian D, G on repeated real scalars contain the diagonal ones, so their bound
+    can only be smaller (to the solvers' tolerance, 1e-4 by default). A user's loop with a
+    solar-array drive angle (a repeated real scalar of 8 beside one of 2, M(j 26.4687 rad/s) of
+    its robust-stability channels, stored): the full layout stalls at 1.290, the centres among
+    diagonal scalings reach 0.9928, the diagonal solve's cluster stage (Dinkelbach's levels)
+    0.8875; the full solve now runs that stage too where its full layout stalled. Both
+    certified: each bound passes the LMI with its own D, G (numpy's eigvalsh)."""
     from pathlib import Path
 
     M = np.load(Path(__file__).resolve().parents[1] / "data" / "mu" / "drive_angle_rs_26.4687.npy")
@@ -284,8 +282,8 @@ def test_full_hermitian_and_diagonal_scalings_on_a_drive_angle_are_certified():
     # (the D-G solver: with eigenvalues=True this structure takes the exact path, realpair)
     full = mu(M, blocks, eigenvalues=False)
     diagonal = mu(M, blocks, scalings="diagonal", eigenvalues=False)
-    assert float(full.upper) <= 0.99276 * (1 + 1e-3)
-    assert float(diagonal.upper) <= 0.99276 * (1 + 1e-3)
+    assert float(full.upper) <= float(diagonal.upper) * (1 + 1e-4)
+    assert float(diagonal.upper) <= 0.99276 * (1 - 0.1)
     for bounds in (full, diagonal):
         beta = float(bounds.upper) * (1 + 1e-7)
         F = M.conj().T @ bounds.D @ M + 1j * (bounds.G @ M - M.conj().T @ bounds.G)

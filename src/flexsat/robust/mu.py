@@ -922,7 +922,7 @@ def _bounds(
             trusted[:] = False
         solve(layout, np.arange(S), frame.copy())
         if layout is first and not basis.diagonal:
-            diagonal_frame = frame.copy()
+            diagonal_frame, diagonal_bound = frame.copy(), bound.copy()
         if basis.diagonal and S >= 4 * _COARSE:
             # the rows that a start interpolated along the stack left unsettled, again from
             # their own balancing (a matrix's bounds should not depend on its neighbours; with
@@ -997,7 +997,24 @@ def _bounds(
             # (approached as D becomes singular), even above the diagonal optimum (a drive
             # angle's 8 x 8 block: 1.29 where the diagonal scalings prove 0.993)
             at = diagonal_frame.take(rows)
-            by_centres(first, at, first.g_coordinates(_as_matrix(at.Gh)), rows)
+            found, _, _ = by_centres(first, at, first.g_coordinates(_as_matrix(at.Gh)), rows)
+            # and the cluster stage of the diagonal solve from there (its Dinkelbach rounds,
+            # which the full solve's first layout leaves out: from their point the full
+            # layout's stages stall on the repeated class stack), where the full layout did
+            # not get below the diagonal scalings by tol (it stalled): so that the full solve
+            # does not end above what the diagonal one proves (the drive angle: 0.8875, where
+            # the diagonal centres stop at 0.9928 and the full layout at 1.290)
+            stalled = found * (1 - tol) ** -2 <= bound[rows]
+            rows = rows[stalled | (bound[rows] >= diagonal_bound[rows] * (1 - tol) ** 2)]
+            at = diagonal_frame.take(rows)
+            if rows.size and (first.n_d + first.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE:
+                meet = functools.partial(_rows_of, lower_of, rows)
+                found, found_bound, _, _ = _cluster_stage(Ms[rows], first, at, tol, steps, meet)
+                D_c, G_c = identity.copy(), np.zeros_like(Ms)
+                D_c[rows], G_c[rows] = found.matrices()
+                claimed = np.full(S, np.inf)
+                claimed[rows] = found_bound
+                candidates.append((*_normalised(D_c, G_c), claimed))
     upper, D, G = _best_certified(Ms, candidates)
     # where a gap is left with real blocks: descent over the perturbation's real parameters
     # (where it has not run from the same bound)
