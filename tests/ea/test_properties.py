@@ -92,7 +92,17 @@ def test_robust_no_worse_than_yt(problem):
         return
     # The two condition numbers are computed from different eigenvector routines: allow
     # their rounding, which grows with kappa (single-input problems have nothing to optimise).
-    assert result.condition_number <= yt_cond * (1 + 1e-6 + 1e-11 * yt_cond)
+    # YT places the poles only to its own accuracy (errors of 1e-8 seen), and its eigenvectors
+    # are those of the poles it reached: near a close pair they move by about the pole error
+    # over the pair's separation, and so does its condition number (a 7-state, 4-input case
+    # with two poles 4.7e-4 apart and errors 1.5e-8: YT 5.5e-6 below flexsat, which places the
+    # requested poles and starts from YT's eigenvectors projected onto them).
+    reached = np.asarray(yt.computed_poles, dtype=complex)
+    wanted = np.asarray(values, dtype=complex)
+    error = np.max(np.min(np.abs(reached[:, None] - wanted[None, :]), axis=0))
+    gaps = np.abs(wanted[:, None] - wanted[None, :]) + np.diag(np.full(wanted.size, np.inf))
+    moved = error / max(float(np.min(gaps)), 1e-300)
+    assert result.condition_number <= yt_cond * (1 + 1e-6 + 1e-11 * yt_cond + 10 * moved)
 
 
 @SETTINGS

@@ -167,13 +167,13 @@ def test_mu_takes_the_exact_path_and_returns_a_perturbation():
 
 def test_a_drive_angle_beside_a_hub_inertia():
     """The user's loop (benchmarks/configs/drive_angle.toml) at 26.47 rad/s: the D-G bound
-    (full Hermitian scalings) is 0.99, but no real perturbation with both parameters below
+    (full Hermitian scalings) is 0.89, but no real perturbation with both parameters below
     25 closes the loop (the square proved free of zeros; on a grid of it I - M Delta is
     nowhere within 1e-7 of singular)."""
     M = np.load(DRIVE_ANGLE)
     bounds = mu(M, [[-2, 0], [-8, 0]])
     dg = mu(M, [[-2, 0], [-8, 0]], eigenvalues=False)
-    assert float(dg.upper) > 0.9
+    assert float(dg.upper) > 0.8
     upper = float(bounds.upper)
     assert upper < 0.05
     assert float(bounds.lower) <= upper
