@@ -771,11 +771,18 @@ def _bounds(
     # the rows whose lower bound has had the power iteration and the ascent (see lower_of)
     refined = np.zeros(S, dtype=bool)
 
+    # a purely real structure's lower bound is the ascent's (the power iteration closes no
+    # loop without a complex block)
+    purely_real = all(b.kind == "real" for b in structure.blocks)
+
     def lower_of(rows: np.ndarray) -> np.ndarray:
         """The lower bounds of some rows, improved first where not done yet: the power
-        iteration from the vector read off their point, then the ascent over the real
-        parameters (the cheap part of the lower bound, done before the dearer kink stages
-        so that they can stop where the upper bound meets it)."""
+        iteration from the vector read off their point, and with real blocks only, the ascent
+        over the real parameters (the cheap part of the lower bound, done before the dearer
+        kink stages so that they can stop where the upper bound meets it). With complex blocks
+        too the ascent is left to the final polish, which runs on these rows anyway: on the
+        mixed and today's stacks it settled no row here that the power iteration had not
+        (every upper bound the same without it; lower bounds the same to 1e-7)."""
         todo = rows[~refined[rows]]
         if todo.size:
             low, low_delta, _ = _power_iteration(
@@ -783,7 +790,7 @@ def _bounds(
             )
             gain = low > lower[todo]
             lower[todo[gain]], delta[todo[gain]] = low[gain], low_delta[gain]
-            if structure.has_real:
+            if purely_real:
                 lower[todo], delta[todo] = ascend(Ms[todo], structure, delta[todo], lower[todo])
             refined[todo] = True
         return lower[rows]
