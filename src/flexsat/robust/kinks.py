@@ -71,6 +71,9 @@ _PSD = 1e-6
 _STABILISE = 1e-8
 # pair_proved tries every subset of the D parameters' half-spaces: up to 2^this of them
 _PAIR_PARAMETERS = 8
+# minimise_cluster's dual test (``prove``) every this many steps (on the odd ones): a row proved
+# a step later has taken one more step first, never to a higher bound (the best point is kept)
+_PROVE_EVERY = 2
 
 
 def traceless(p: int) -> np.ndarray:
@@ -219,7 +222,8 @@ def minimise_cluster(
         Iterations (each one eigen-decomposition of the active rows).
     prove : float, optional
         Also stop a row, as converged, once the dual test (:func:`proved`) shows its point
-        optimal within this relative accuracy on mu.
+        optimal within this relative accuracy on mu (tested every ``_PROVE_EVERY`` steps: the
+        test costs about half a step).
 
     Returns
     -------
@@ -242,7 +246,7 @@ def minimise_cluster(
     converged = np.zeros(S, dtype=bool)
     rows = np.flatnonzero(np.isfinite(best_bound))
     sub = eig.take(rows)
-    for _ in range(max_steps):
+    for step_number in range(max_steps):
         if rows.size == 0:
             break
         model = _model(sub, scalings, p, Y[rows], sigma)
@@ -303,7 +307,7 @@ def minimise_cluster(
         best_Y[kept] = Yn[better]
         spread = (new.lam[:, -1] - new.lam[:, N - p]) / np.maximum(np.abs(new.lam[:, -1]), _TINY)
         done = sane & (np.max(np.abs(step), axis=1) <= tol) & (spread <= tol)
-        if prove is not None:
+        if prove is not None and step_number % _PROVE_EVERY == _PROVE_EVERY - 1:
             shown = np.flatnonzero(sane & ~done)
             if shown.size:
                 e = new.take(shown)
