@@ -253,6 +253,21 @@ def _level_sdp(
     return y[:, :K], X[:, 0]
 
 
+def _recentred(
+    M: np.ndarray, D: np.ndarray, G: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """M, G (S, N, N) in the coordinates where D (Hermitian, S, N, N) is I, on the rows where
+    that is usable (D's condition number below 1e13, G finite): those rows (indices), R = D^1/2,
+    Ri = D^-1/2, Mc = R M Ri and Gc = Ri G Ri on them."""
+    w, U = np.linalg.eigh(D)
+    sane = np.flatnonzero((w[:, 0] > 1e-13 * w[:, -1]) & np.all(np.isfinite(G), axis=(1, 2)))
+    w, U = w[sane], U[sane]
+    UH = _adjoint(U)
+    R = (U * np.sqrt(w)[:, None, :]) @ UH
+    Ri = (U / np.sqrt(w)[:, None, :]) @ UH
+    return sane, R, Ri, R @ M[sane] @ Ri, hermitian(Ri @ G[sane] @ Ri)
+
+
 def minimise_by_dinkelbach(
     M: np.ndarray,
     scalings: Scalings,
@@ -300,16 +315,10 @@ def minimise_by_dinkelbach(
     for level in range(levels + 1):
         if active.size == 0:
             break
-        w, U = np.linalg.eigh(D[active])
-        sane = (w[:, 0] > 1e-13 * w[:, -1]) & np.all(np.isfinite(G[active]), axis=(1, 2))
-        active, w, U = active[sane], w[sane], U[sane]
+        sane, R, _, Mc, Gc = _recentred(M[active], D[active], G[active])
+        active = active[sane]
         if active.size == 0:
             break
-        UH = _adjoint(U)
-        R = (U * np.sqrt(w)[:, None, :]) @ UH
-        Ri = (U / np.sqrt(w)[:, None, :]) @ UH
-        Mc = R @ M[active] @ Ri
-        Gc = hermitian(Ri @ G[active] @ Ri)
         MH = _adjoint(Mc)
         lam = np.linalg.eigvalsh(hermitian(MH @ Mc + 1j * (Gc @ Mc - MH @ Gc)))[:, -1]
         improved = lam < best[active]
@@ -392,19 +401,14 @@ def final_level(
     W = np.broadcast_to(eye / N, M.shape).copy()
     D_out, G_out = np.broadcast_to(eye, M.shape).copy(), np.zeros_like(M, dtype=complex)
     claimed = np.full(S, np.inf)
-    w, U = np.linalg.eigh(hermitian(np.asarray(D, complex)))
-    good = (w[:, 0] > 1e-13 * w[:, -1]) & np.all(np.isfinite(G), axis=(1, 2))
-    good &= np.isfinite(level) & (level > 0)
-    rows = np.flatnonzero(good)
+    rows = np.flatnonzero(np.isfinite(level) & (level > 0))
+    sane, R, Ri, Mc, Gc = _recentred(M[rows], hermitian(np.asarray(D, complex)[rows]), G[rows])
+    rows = rows[sane]
     if rows.size == 0:
         return [W], D_out, G_out, claimed
-    w, U = w[rows], U[rows]
-    UH = _adjoint(U)
-    R = (U * np.sqrt(w)[:, None, :]) @ UH
-    Ri = (U / np.sqrt(w)[:, None, :]) @ UH
     s = np.sqrt(level[rows])
-    Mc = R @ M[rows] @ Ri / s[:, None, None]
-    Gc = hermitian(Ri @ G[rows] @ Ri) / s[:, None, None]
+    Mc = Mc / s[:, None, None]
+    Gc = Gc / s[:, None, None]
     x0 = np.concatenate(
         [scalings.d_coordinates(np.broadcast_to(eye, Mc.shape)), scalings.g_coordinates(Gc)],
         axis=1,
