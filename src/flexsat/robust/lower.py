@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexsat.robust.blocks import BlockStructure
+from flexsat.robust.scalings import vector_norm
 
 __all__ = ["ascend", "exact_lower_bound", "lower_bound"]
 
@@ -34,13 +35,6 @@ _REAL_FIRST_STEPS = 6
 # alignment sweeps of the block directions per evaluation, for several complex blocks
 _ALIGNMENTS = 3
 _GENERIC = np.exp(1j * np.arange(1, 65)) / np.sqrt(np.arange(1, 65))
-
-
-def _norm(v: np.ndarray, keepdims: bool = False) -> np.ndarray:
-    """np.linalg.norm(v, axis=1, keepdims=keepdims) for a stack of vectors v (S, n): its own
-    sum of Re(conj(v) v), the same to the last bit, without its per-call overhead (the many
-    small calls of the power iteration and the ascent)."""
-    return np.sqrt(np.add.reduce((v.conj() * v).real, axis=1, keepdims=keepdims))
 
 
 class _Slots:
@@ -150,7 +144,7 @@ def _power_iteration(
         return np.sqrt(slots.sum(np.abs(v) ** 2))
 
     def unit(v: np.ndarray) -> np.ndarray:
-        return v / np.maximum(_norm(v, keepdims=True), _TINY)
+        return v / np.maximum(vector_norm(v, 1, keepdims=True), _TINY)
 
     a_out, b_out, w_out = (np.zeros_like(b) for _ in range(3))
     qb_out = np.zeros_like(qb)
@@ -740,7 +734,7 @@ def _align(
     for sl, full in parts.complex_blocks:
         wk, ak = w[:, sl], a[:, sl]
         if full:
-            scale = _norm(wk) * _norm(ak)
+            scale = vector_norm(wk, 1) * vector_norm(ak, 1)
             block = np.conj(wk)[:, :, None] * np.conj(ak)[:, None, :] * np.conj(c)[:, None, None]
             ok = scale > _TINY
             Q[ok, sl, sl] = block[ok] / scale[ok, None, None]
@@ -1085,8 +1079,8 @@ def _tracked_eigen(
             return lam, v, w, np.zeros(S, dtype=bool)
         wA = (w[:, None, :] @ A)[:, 0, :]
         residual = np.maximum(
-            _norm(Av - lam[:, None] * v),
-            _norm(wA - lam[:, None] * w),
+            vector_norm(Av - lam[:, None] * v, 1),
+            vector_norm(wA - lam[:, None] * w, 1),
         )
         ok = ~zero & np.isfinite(lam) & (residual <= 1e-13 * norm) & (np.abs(wv) > 1e-6)
         left = w / np.where(ok, wv, 1.0)[:, None]

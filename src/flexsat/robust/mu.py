@@ -80,7 +80,7 @@ from flexsat.robust.realmu import real_scalar_mu
 from flexsat.robust.realpair import MAX_SIZE as _PAIR_MAX_SIZE
 from flexsat.robust.realpair import NEGLIGIBLE as _PAIR_NEGLIGIBLE
 from flexsat.robust.realpair import real_pair_mu
-from flexsat.robust.scalings import Scalings, hermitian
+from flexsat.robust.scalings import Scalings, hermitian, vector_norm
 
 __all__ = ["MuBounds", "mu", "power_lower_bound"]
 
@@ -1288,12 +1288,6 @@ def _kink_stage(
     return best, best_bound, settled, current, smoothing
 
 
-def _norm(X: np.ndarray, axis: int | tuple[int, int]) -> np.ndarray:
-    """np.linalg.norm(X, axis=axis) (2-norm of vectors, Frobenius of matrices): its own sum,
-    the same to the last bit, without its per-call overhead."""
-    return np.sqrt(np.add.reduce((X.conj() * X).real, axis=axis))
-
-
 def _largest_gram(M: np.ndarray) -> np.ndarray:
     """sigma_max(M)^2 for a stack (S, N, N): the top eigenvalue of M^H M."""
     gram = np.conj(np.swapaxes(M, -1, -2)) @ M
@@ -1414,7 +1408,7 @@ def _certify(M: np.ndarray, D: np.ndarray, G: np.ndarray, claimed: np.ndarray) -
             error = (
                 scale[:, :, None] * (t[:, None, None] * aD[todo] + size[todo]) * scale[:, None, :]
             )
-            allowance = gamma * (_norm(error, (1, 2)) + _norm(Fs, (1, 2)))
+            allowance = gamma * (vector_norm(error, (1, 2)) + vector_norm(Fs, (1, 2)))
             smallest = np.linalg.eigvalsh(np.where(positive[:, None, None], Fs, np.eye(N)))[:, 0]
             passed = positive & (smallest >= allowance)
             out[todo[passed]] = t[passed]
@@ -1609,7 +1603,7 @@ def _meet_exact(
         aa = np.maximum((np.abs(a[:, sl]) ** 2).sum(axis=1), _TINY)
         av = (np.conj(a[:, sl]) * v[:, sl]).sum(axis=1) * safe_beta / aa
         if blk.kind == "full":
-            size = _norm(v[:, sl], 1) * safe_beta / np.sqrt(aa)
+            size = vector_norm(v[:, sl], 1) * safe_beta / np.sqrt(aa)
             outer = v[:, sl, None] * np.conj(a[:, None, sl])
             Q[:, sl, sl] = outer * (safe_beta / aa / np.maximum(size, 1.0))[:, None, None]
         else:
@@ -1656,17 +1650,17 @@ def _eigenvalue_near(
     Returns the eigenvalue (S,) and where it converged (residual below 1e-10 of its modulus).
     """
     n = L.shape[-1]
-    z = z / np.maximum(_norm(z, 1)[:, None], _TINY)
+    z = z / np.maximum(vector_norm(z, 1)[:, None], _TINY)
     shifted = L - (shift * (1 + 1e-9))[:, None, None] * np.eye(n)
     try:
         for _ in range(iterations):
             z = np.linalg.solve(shifted, z[:, :, None])[:, :, 0]
-            z /= np.maximum(_norm(z, 1)[:, None], _TINY)
+            z /= np.maximum(vector_norm(z, 1)[:, None], _TINY)
     except np.linalg.LinAlgError:  # an exactly singular shift: the eigenvalue is the shift
         ev = np.linalg.eigvals(L)
         near = ev[np.arange(len(ev)), np.abs(ev - shift[:, None]).argmin(axis=1)]
         return near, np.isfinite(near)
     Lz = np.einsum("sij,sj->si", L, z)
     value = (np.conj(z) * Lz).sum(axis=1)
-    residual = _norm(Lz - value[:, None] * z, 1)
+    residual = vector_norm(Lz - value[:, None] * z, 1)
     return value, np.isfinite(value) & (residual <= 1e-10 * np.abs(value))

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexsat.robust.scalings import Scalings, hermitian
+from flexsat.robust.scalings import Scalings, hermitian, vector_norm
 
 __all__ = [
     "Eigen",
@@ -144,13 +144,6 @@ class Frame:
             return _diag(np.abs(self.L) ** 2), _diag(self.Gh * np.abs(self.L) ** 2)
         LH = np.conj(np.swapaxes(self.L, -1, -2))
         return LH @ self.L, LH @ self.Gh @ self.L
-
-
-def _norm(X: np.ndarray, axis: int | tuple[int, int]) -> np.ndarray:
-    """np.linalg.norm(X, axis=axis) (2-norm of vectors, Frobenius of matrices): its own sum,
-    the same to the last bit, without its per-call overhead (the many small calls of Newton's
-    iteration)."""
-    return np.sqrt(np.add.reduce((X.conj() * X).real, axis=axis))
 
 
 def _diag(v: np.ndarray) -> np.ndarray:
@@ -426,7 +419,7 @@ def evaluate(M: np.ndarray, frame: Frame) -> Eigen:
     C = np.conj(np.swapaxes(Mh, -1, -2)) @ Mh + X + np.conj(np.swapaxes(X, -1, -2))
     N = M.shape[-1]
     with np.errstate(all="ignore"):
-        err = 8 * N * _EPS * ((np.abs(Mh) ** 2).sum(axis=(1, 2)) + 2 * _norm(X, (1, 2)))
+        err = 8 * N * _EPS * ((np.abs(Mh) ** 2).sum(axis=(1, 2)) + 2 * vector_norm(X, (1, 2)))
     # scalings spanning more than _SPREAD (L at most 1, so L^-1 tells) certify nothing reliably
     # once D = L^H L is formed; and D's every entry has its own exponent, so what is lost when it
     # is formed is the accuracy of the small eigenvalues of D equilibrated by its diagonal
@@ -989,10 +982,10 @@ def minimise_bound(
             for name in ("lam", "V", "W", "err"):
                 getattr(new, name)[take] = getattr(far_eig, name)[gain]
             trial_value[take] = far_value[gain]
-            radius[take] = np.maximum(radius[take], factor * _norm(scaled[take], 1))
+            radius[take] = np.maximum(radius[take], factor * vector_norm(scaled[take], 1))
             rows = take
         # the radius follows the model's quality
-        length = _norm(scaled, 1) * scale
+        length = vector_norm(scaled, 1) * scale
         radius = np.where(ratio < _SHRINK, _SHRINK * np.minimum(radius, length), radius)
         grow = (ratio > _GROW) & (length >= 0.9 * radius)
         radius = np.where(grow, 2.0 * radius, radius)

@@ -22,7 +22,15 @@ import numpy as np
 
 from flexsat.robust.blocks import BlockStructure
 
-__all__ = ["Scalings", "hermitian"]
+__all__ = ["Scalings", "hermitian", "vector_norm"]
+
+
+def vector_norm(X: np.ndarray, axis: int | tuple[int, int], keepdims: bool = False) -> np.ndarray:
+    """``np.linalg.norm(X, axis=axis, keepdims=keepdims)`` (the 2-norm of vectors, the
+    Frobenius norm of matrices), its own sum of Re(conj(X) X), the same to the last bit, without
+    its per-call overhead (the many small calls of Newton's iteration, the power iteration and
+    the ascent)."""
+    return np.sqrt(np.add.reduce((X.conj() * X).real, axis=axis, keepdims=keepdims))
 
 
 def hermitian(X: np.ndarray) -> np.ndarray:
