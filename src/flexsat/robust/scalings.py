@@ -29,7 +29,28 @@ def vector_norm(X: np.ndarray, axis: int | tuple[int, int], keepdims: bool = Fal
     """``np.linalg.norm(X, axis=axis, keepdims=keepdims)`` (the 2-norm of vectors, the
     Frobenius norm of matrices), its own sum of Re(conj(X) X), the same to the last bit, without
     its per-call overhead (the many small calls of Newton's iteration, the power iteration and
-    the ascent)."""
+    the ascent).
+
+    Parameters
+    ----------
+    X : ndarray
+        Real or complex array.
+    axis : int or tuple of two ints
+        The axis of the vectors, or the two axes of the matrices.
+    keepdims : bool, optional
+        Keep the reduced axes with size one.
+
+    Returns
+    -------
+    ndarray
+        The norms (float).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> float(vector_norm(np.array([[3.0, 4j]]), 1)[0])
+    5.0
+    """
     return np.sqrt(np.add.reduce((X.conj() * X).real, axis=axis, keepdims=keepdims))
 
 
