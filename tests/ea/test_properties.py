@@ -90,6 +90,13 @@ def test_robust_no_worse_than_yt(problem):
         # Documented: refused when even the best V found is singular to working precision.
         assert yt_cond > 1e10
         return
+    except MissedEigenvalueError as error:
+        # Documented: raised when no gain found places the eigenvalues to tolerance. It is so
+        # only where every eigenvector basis is ill-conditioned, YT's too (13 of 3,000 random
+        # draws of this strategy, all single-input, YT's condition number 4e8 to 8e10).
+        assert np.max(error.errors) > error.tolerance
+        assert yt_cond > 1e8
+        return
     # The two condition numbers are computed from different eigenvector routines: allow
     # their rounding, which grows with kappa (single-input problems have nothing to optimise).
     # YT places the poles only to its own accuracy (errors of 1e-8 seen), and its eigenvectors
