@@ -8,6 +8,13 @@ Prints one JSON line per stack: {"stack", "blocks", "flexsat_s", "ab13md_s", "ra
 AB13MD's bound is positive; ``exact``: the matrices whose mu was computed, not bounded).
 The ``real_pair`` stack (two real parameters repeated 2 and 3 times) also prints
 "median_ab13md_over_upper": how far AB13MD's bound, of the split structure, lies above mu.
+
+AB13MD has no repeated scalars: it bounds a repeated block as that many independent scalars (a
+larger set of perturbations, so a larger bound). On the ``repeated`` stack flexsat's default
+full Hermitian scalings bound mu of the structure given, which is a harder problem than
+AB13MD's and a smaller bound ("median_ab13md_over_upper"); ``repeated_diagonal`` times the
+same problem as AB13MD's (``scalings="diagonal"``: one D and G parameter per scalar, the split
+structure's scalings), the like-for-like comparison.
 """
 
 from __future__ import annotations
@@ -34,12 +41,15 @@ def main() -> None:
     # takes them as five independent real scalars (a larger set: its bound is of that)
     pair = [[-2, 0], [-3, 0]]
     stacks["real_pair"] = (pair, mu_classes.damped_stack(mu_classes.shape_of(pair), omega, 7))
+    options = {name: {} for name in stacks}
+    stacks["repeated_diagonal"] = stacks["repeated"]
+    options["repeated_diagonal"] = {"scalings": "diagonal"}
     for name, (blocks, stack) in stacks.items():
-        mu(stack, blocks)  # warm-up: imports, caches
+        mu(stack, blocks, **options[name])  # warm-up: imports, caches
         ours, theirs = [], []
         for _ in range(args.repeats):
             t0 = time.process_time()
-            bounds = mu(stack, blocks)
+            bounds = mu(stack, blocks, **options[name])
             ours.append(time.process_time() - t0)
             t0 = time.process_time()
             reference = np.array([mu_classes.ab13md_bound(m, blocks)[0] for m in stack])
@@ -56,7 +66,7 @@ def main() -> None:
             "median_gap": float(np.median(bounds.gap)),
             "exact": int(np.sum(bounds.exact)),
         }
-        if name == "real_pair":
+        if name in ("real_pair", "repeated", "repeated_diagonal"):
             row["median_ab13md_over_upper"] = float(
                 np.median(reference[positive] / np.maximum(bounds.upper[positive], 1e-300))
             )
