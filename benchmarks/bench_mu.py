@@ -74,12 +74,10 @@ def classes_report(cases: int) -> dict:
     for cls in mu_classes.CLASSES:
         c = mu_classes.compare(cls, cases, seed=0)
         blocks, stack = mu_classes.class_stack(cls)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         bounds = mu(stack, blocks)
-        stack_flexsat = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        reference = np.array([mu_classes.ab13md_bound(m, blocks)[0] for m in stack])
-        stack_ab13md = time.perf_counter() - t0
+        stack_flexsat = time.process_time() - t0
+        reference, stack_ab13md = mu_classes.ab13md_loop(stack, blocks)
         out[cls] = {
             "cases": len(c.upper),
             "max_rel_above_ab13md": float(np.max(c.rel_above)),

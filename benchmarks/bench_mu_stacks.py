@@ -1,5 +1,6 @@
 """CPU time of mu on each class stack of ``mu_classes.class_stack`` and on bench_mu.py's stack
-("today"), against the AB13MD loop, medians of ``--repeats`` (time.process_time, one process).
+("today"), against the AB13MD loop (bare calls: ``mu_classes.ab13md_loop``), medians of
+``--repeats`` (time.process_time, one process).
 
     python benchmarks/bench_mu_stacks.py [--repeats N]
 
@@ -51,9 +52,8 @@ def main() -> None:
             t0 = time.process_time()
             bounds = mu(stack, blocks, **options[name])
             ours.append(time.process_time() - t0)
-            t0 = time.process_time()
-            reference = np.array([mu_classes.ab13md_bound(m, blocks)[0] for m in stack])
-            theirs.append(time.process_time() - t0)
+            reference, seconds = mu_classes.ab13md_loop(stack, blocks)
+            theirs.append(seconds)
         positive = reference > 0
         rel = (bounds.upper[positive] - reference[positive]) / reference[positive]
         row = {

@@ -220,6 +220,30 @@ def ab13md_bound(M: np.ndarray, blocks: list[list[int]]) -> tuple[float, bool]:
     return float(bound), _ab13md_certified(Z, bound, d, g)
 
 
+def ab13md_loop(stack: np.ndarray, blocks: list[list[int]]) -> tuple[np.ndarray, float]:
+    """AB13MD's upper bound at every matrix of ``stack`` (S, n_out, n_in), one cold call each,
+    and the CPU seconds (time.process_time) of those calls alone: the structure is prepared and
+    the stack padded once beforehand, as a user's loop would, and no certificate is checked (nan
+    where AB13MD fails). The competitor's time in the stack benchmarks."""
+    import time
+
+    from slycot import ab13md
+
+    s = block_structure(blocks, stack.shape[1:])
+    Z = s.pad(np.asarray(stack, dtype=complex))
+    nblock, itype = ab13md_structure(blocks)
+    if Z.shape[1:] == (1, 1) and itype[0] == 1:
+        return np.where(Z[:, 0, 0].imag == 0, np.abs(Z[:, 0, 0]), 0.0), 0.0
+    out = np.full(len(Z), np.nan)
+    t0 = time.process_time()
+    for k, z in enumerate(Z):
+        try:
+            out[k] = ab13md(z, nblock, itype)[0]
+        except Exception:  # slycot raises its own error classes on AB13MD's info codes
+            pass
+    return out, time.process_time() - t0
+
+
 def _ab13md_certified(Z: np.ndarray, bound: float, d: np.ndarray, g: np.ndarray) -> bool:
     D2 = np.diag(np.asarray(d, float) ** 2)
     G = np.diag(np.asarray(g, float))
