@@ -115,7 +115,7 @@ def lower_bound(
     pick = lower.reshape(restarts, S).argmax(axis=0) * S + np.arange(S)
     lower, delta = lower[pick], delta[pick]
     # a bound stands only on an exact perturbation: I - M Delta singular to rounding
-    exact = _singular(M, delta)
+    exact = _singular(M, delta, lower > 0)
     lower = np.where(exact, lower, 0.0)
     delta = np.where(exact[:, None, None], delta, 0.0)
     return lower, delta, d_fixed[pick] * d
@@ -956,7 +956,7 @@ def ascend(
     finite = np.isfinite(new).all(axis=(1, 2))
     better &= finite
     new[~finite] = 0.0
-    better &= _singular(M, new)
+    better = _singular(M, new, better)
     lower = np.where(better, 1 / np.where(better, point.size, 1), lower)
     delta = np.where(better[:, None, None], new, delta)
     return lower, delta
@@ -988,8 +988,16 @@ def _starts(
     return np.concatenate([q_known, np.repeat(vertices, S, axis=0), *extra])
 
 
-def _singular(M: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """Where I - M Delta is singular to rounding (an exact perturbation), shape (S,)."""
+def _singular(M: np.ndarray, delta: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
+    """Where I - M Delta is singular to rounding (an exact perturbation), shape (S,); with
+    ``where`` (S,) bool, tested only there and False elsewhere (the SVDs of the rows that are no
+    candidate are not formed: each row's test is its own, the same to the last bit)."""
+    if where is not None:
+        exact = np.zeros(M.shape[0], dtype=bool)
+        rows = np.flatnonzero(where)
+        if rows.size:
+            exact[rows] = _singular(M[rows], delta[rows])
+        return exact
     N = M.shape[-1]
     residual = np.linalg.svd(np.eye(N) - M @ delta, compute_uv=False)[:, -1]
     # the scale of I - M Delta's rounding errors (Frobenius norms bound the spectral ones)
@@ -1198,7 +1206,7 @@ def _ascend_real(
     new = np.zeros((S, N, N), complex)
     idx = np.arange(N)
     new[:, idx, idx] = (q_new @ collect.T) / np.where(better, value_new, 1.0)[:, None]
-    better &= _singular(M, new)
+    better = _singular(M, new, better)
     return np.where(better, value_new, lower), np.where(better[:, None, None], new, delta)
 
 
