@@ -1501,10 +1501,18 @@ def _lower_from_newton(
     if hard.size and N >= 2:
         combination = pair_combination(eig.take(hard), basis, frame.take(hard))
         vector[hard] = combination
-        for v in (pair[hard, :, -2], combination):
-            met, met_delta = _meet(M[hard], basis.structure, v, upper[hard])
-            gain = met > lower[hard]
-            lower[hard[gain]], delta[hard[gain]] = met[gain], met_delta[gain]
+        # the second vector of the pair and the combination in one call (each row's closing
+        # is its own: the same bounds as two calls, without the second call's fixed cost)
+        n = hard.size
+        met, met_delta = _meet(
+            np.concatenate([M[hard], M[hard]]),
+            basis.structure,
+            np.concatenate([pair[hard, :, -2], combination]),
+            np.concatenate([upper[hard], upper[hard]]),
+        )
+        for part in (slice(0, n), slice(n, 2 * n)):
+            gain = met[part] > lower[hard]
+            lower[hard[gain]], delta[hard[gain]] = met[part][gain], met_delta[part][gain]
     return lower, delta, vector
 
 
