@@ -152,6 +152,11 @@ def _power_iteration(
     # the kinds present: the terms of the others are zero and not formed (each is several
     # small numpy calls per iteration, the iteration's cost on the few rows of a late call)
     has_real, has_rep, has_full = bool(is_real.any()), bool(is_rep.any()), bool(is_full.any())
+    # z and b are block by block a multiple of w and a (repeated and real blocks) or of a and w
+    # (full blocks): one coefficient per block and one product (the other vector's terms are
+    # zero), the same to the last bit as the sum of both terms
+    slot_full = is_full[slots.owner]
+    all_real = bool(is_real.all())
     nw = norms(w)
     for it in range(iterations):
         b_before = b
@@ -160,35 +165,39 @@ def _power_iteration(
             qb = np.real(slots.sum(np.conj(b) * a))
         # (nw: w's, from the iteration before)
         na, nb = norms(a), norms(b)
-        na_safe = na + (na <= eps * nb) * (nb + eps)
         wa = slots.sum(np.conj(w) * a)
-        on_w = 0
+        on_w = 0.0
+        if has_full:
+            # (on a, the full blocks' only; the others' are replaced below)
+            on_w = np.where(na > eps * nw, nw / np.maximum(na, _TINY), 0)
         if has_rep:
             size = np.abs(wa)
-            on_w = np.where(is_rep, np.where(size > eps, wa / np.maximum(size, eps), 0), 0)
+            on_w = np.where(is_rep, np.where(size > eps, wa / np.maximum(size, eps), 0), on_w)
         if has_real:
-            qz = np.sign(qb) * nb / na_safe + step * np.real(wa)
-            qz /= np.maximum(np.abs(qz), 1.0)
-            on_w = np.where(is_real, qz, on_w)
-        z = slots.spread(on_w) * w if has_real or has_rep else np.zeros_like(w)
-        if has_full:
-            ratio = np.where(na > eps * nw, nw / np.maximum(na, _TINY), 0)
-            z = z + slots.spread(np.where(is_full, ratio, 0)) * a
+            na_safe = na + (na <= eps * nb) * (nb + eps)
+            # (sign * (nb / na_safe) is (sign * nb) / na_safe exactly: sign is -1, 0 or 1)
+            gain = nb / na_safe
+            qz = np.sign(qb) * gain + step * np.real(wa)
+            # (x / max(|x|, 1) is x clipped to [-1, 1] exactly)
+            qz = np.minimum(np.maximum(qz, -1.0), 1.0)
+            on_w = qz if all_real else np.where(is_real, qz, on_w)
+        z = slots.spread(on_w) * (np.where(slot_full, a, w) if has_full else w)
         w = unit((MrunH @ z[:, :, None])[:, :, 0])
         nw = norms(w)
         wa = slots.sum(np.conj(w) * a)
-        on_a = 0
+        on_a = 0.0
+        if has_full:
+            on_a = np.where(nw > eps * na, na / np.maximum(nw, _TINY), 0)
         if has_rep:
             size = np.abs(wa)
-            on_a = np.where(is_rep, np.where(size > eps, np.conj(wa) / np.maximum(size, eps), 0), 0)
+            on_a = np.where(
+                is_rep, np.where(size > eps, np.conj(wa) / np.maximum(size, eps), 0), on_a
+            )
         if has_real:
-            qb = np.sign(qz) * nb / na_safe + step * np.real(wa)
-            qb /= np.maximum(np.abs(qb), 1.0)
-            on_a = np.where(is_real, qb, on_a)
-        b = slots.spread(on_a) * a if has_real or has_rep else np.zeros_like(a)
-        if has_full:
-            ratio = np.where(nw > eps * na, na / np.maximum(nw, _TINY), 0)
-            b = b + slots.spread(np.where(is_full, ratio, 0)) * w
+            qb = np.sign(qz) * gain + step * np.real(wa)
+            qb = np.minimum(np.maximum(qb, -1.0), 1.0)
+            on_a = qb if all_real else np.where(is_real, qb, on_a)
+        b = slots.spread(on_a) * (np.where(slot_full, w, a) if has_full else a)
         if it % 10 == 9:
             # converged rows leave the iteration; the rest is compressed
             moving = np.abs(b - b_before).max(axis=1) >= 1e-9
