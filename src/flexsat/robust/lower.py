@@ -348,15 +348,15 @@ def _top_eigenpair(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of x, y (P, 3), without conjugation: x . c = y . c = 0."""
-    return np.stack(
-        [
-            x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1],
-            x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2],
-            x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0],
-        ],
-        axis=1,
-    )
+    """Cross products of x, y (..., 3) along the last axis, without conjugation: x . c =
+    y . c = 0."""
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    y0, y1, y2 = y[..., 0], y[..., 1], y[..., 2]
+    return np.stack([x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0], axis=-1)
+
+
+# the pairs of rows (columns) whose cross products are the candidate eigenvectors
+_FIRST, _SECOND = [0, 0, 1], [1, 2, 2]
 
 
 _CUBE_ROOTS = np.exp(2j * np.pi / 3 * np.arange(3))
@@ -410,12 +410,11 @@ def _top_eigenpair_3(
         second = np.where(others, size, -np.inf).max(axis=1)
         sep = np.where(others, np.abs(lam - top[:, None]), np.inf).min(axis=1)
         B = An - top[:, None, None] * np.eye(3)
-        rows = [_cross(B[:, i], B[:, j]) for i, j in ((0, 1), (0, 2), (1, 2))]
-        cols = [_cross(B[:, :, i], B[:, :, j]) for i, j in ((0, 1), (0, 2), (1, 2))]
-        v, w = (
-            np.stack(c, 1)[idx, np.stack([np.sum(np.abs(x) ** 2, 1) for x in c], 1).argmax(1)]
-            for c in (rows, cols)
-        )
+        # the three cross products of pairs of rows (columns) at once, (P, 3, 3): the largest
+        Bt = np.swapaxes(B, 1, 2)
+        rows = _cross(B[:, _FIRST], B[:, _SECOND])
+        cols = _cross(Bt[:, _FIRST], Bt[:, _SECOND])
+        v, w = (c[idx, (np.abs(c) ** 2).sum(axis=2).argmax(axis=1)] for c in (rows, cols))
         v = v / np.sqrt((np.abs(v) ** 2).sum(axis=1))[:, None]
         wv = (w * v).sum(axis=1)
         cos = np.abs(wv) / np.sqrt((np.abs(w) ** 2).sum(axis=1))
