@@ -353,3 +353,29 @@ def test_eigenpairs_of_2_by_2_match_eig():
     assert np.all(close <= 1e-13 * scale)
     ref_left = _left_eigenvector(VV, k)
     assert np.allclose(np.sum(left * right, axis=1)[np.any(ref_left != 0, axis=1)], 1.0)
+
+
+def test_spike_skips_only_rows_without_a_peak_below_the_incumbent(monkeypatch):
+    """The real-closing peaks 1 / Re mu_k of Dr Mrr are formed only where 1 / ||Dr Mrr||_F is
+    not above the incumbent's size (every |mu_k| is at most the Frobenius norm): the same
+    points, to the last bit, as with the eigenvalues of every row (the test off); and on rows
+    both skipped and improved, so that the check is not vacuous."""
+    from flexsat.robust import lower as L
+
+    rng = np.random.default_rng(5)
+    structure = block_structure([[-1, 0], [-1, 0], [1, 1]])
+    S = 300
+    M = rng.normal(size=(S, 3, 3)) + 1j * rng.normal(size=(S, 3, 3))
+    parts = L._Parts(M, structure, None)
+    q = rng.uniform(-1, 1, size=(S, 2))
+    A = parts.Mrr * q[:, parts.real_owner][:, None, :]
+    rho = np.abs(np.linalg.eigvals(A)).max(axis=1)
+    point = L._Point(parts, q, rng.uniform(0.3, 3.0, S) / rho, None)
+    found = L._spike(parts, point)
+    monkeypatch.setattr(L, "_SPIKE_ROOM", np.inf)  # no row skipped
+    every = L._spike(parts, point)
+    for name in L._Point._FIELDS:
+        assert np.array_equal(getattr(found, name), getattr(every, name), equal_nan=True)
+    skipped = np.linalg.norm(A, axis=(1, 2)) * point.size * (1 + 1e-8) <= 1
+    assert 20 < np.sum(skipped) < S - 20
+    assert np.sum(found.size < point.size) > 20

@@ -35,6 +35,8 @@ _REAL_FIRST_STEPS = 6
 # alignment sweeps of the block directions per evaluation, for several complex blocks
 _ALIGNMENTS = 3
 _GENERIC = np.exp(1j * np.arange(1, 65)) / np.sqrt(np.arange(1, 65))
+# the room for eigvals' rounding in the spike's test that no peak is below the incumbent
+_SPIKE_ROOM = 1e-8
 
 
 class _Slots:
@@ -791,10 +793,16 @@ def _spike(parts: _Parts, point: _Point) -> _Point:
     stepping away from the peak, then bisection.
     """
     P = point.size.size
-    mu_k = np.linalg.eigvals(parts.Mrr * point.q[:, parts.real_owner][:, None, :])
+    A = parts.Mrr * point.q[:, parts.real_owner][:, None, :]
+    # every |mu_k| is at most ||A||_F: where 1 / ||A||_F is above the incumbent's size (with
+    # room for the rounding of eigvals), no peak 1 / Re mu_k is below it, and those rows'
+    # eigenvalues are not formed (on the stacks' final polish, 98 % of the rows)
+    with np.errstate(over="ignore", invalid="ignore"):
+        maybe = np.flatnonzero(~(vector_norm(A, (1, 2)) * point.size * (1 + _SPIKE_ROOM) <= 1))
+    mu_k = np.linalg.eigvals(A[maybe]) if maybe.size else np.zeros((0, A.shape[-1]), complex)
     with np.errstate(divide="ignore", invalid="ignore"):
         peaks = np.where(np.real(mu_k) > 0, 1.0 / np.real(mu_k), np.inf)
-    rows = np.repeat(np.arange(P), peaks.shape[1])
+    rows = np.repeat(maybe, peaks.shape[1])
     peaks = peaks.ravel()
     useful = np.isfinite(peaks) & (peaks < point.size[rows])
     rows, peaks = rows[useful], peaks[useful]
