@@ -379,3 +379,28 @@ def test_spike_skips_only_rows_without_a_peak_below_the_incumbent(monkeypatch):
     skipped = np.linalg.norm(A, axis=(1, 2)) * point.size * (1 + 1e-8) <= 1
     assert 20 < np.sum(skipped) < S - 20
     assert np.sum(found.size < point.size) > 20
+
+
+def test_power_iteration_skips_the_real_candidate_only_where_it_cannot_win(monkeypatch):
+    """The power iteration's real-part-alone candidate (lam / max |q_i| <= ||Mrr||_F) is formed
+    only where the closings before it leave the best below ||Mrr||_F: the same bounds,
+    perturbations and scalings, to the last bit, as with it formed on every row; on rows where
+    it wins and rows where it was skipped, so that the check is not vacuous."""
+    from flexsat.robust import lower as L
+
+    rng = np.random.default_rng(7)
+    structure = block_structure([[-1, 0], [-1, 0], [2, 2]])
+    S, N = 400, 4
+    M = rng.normal(size=(S, N, N)) + 1j * rng.normal(size=(S, N, N))
+    M[: S // 2, :2, :2] *= 3.0  # a strong real part on half the rows: there it can win
+    b0 = rng.normal(size=(S, N)) + 1j * rng.normal(size=(S, N))
+    found = L._power_iteration(M, structure, b0, iterations=5)
+    monkeypatch.setattr(L, "_REAL_ROOM", np.inf)  # formed on every row
+    every = L._power_iteration(M, structure, b0, iterations=5)
+    for x, y in zip(found, every, strict=True):
+        assert np.array_equal(x, y)
+    lower, delta = found[0], found[1]
+    real_only = (lower > 0) & (np.abs(delta[:, 2:, 2:]).sum(axis=(1, 2)) == 0)
+    skipped = ~real_only & (np.linalg.norm(M[:, :2, :2], axis=(1, 2)) * (1 + 1e-8) < lower)
+    assert np.sum(real_only) > 10
+    assert np.sum(skipped) > 20

@@ -37,6 +37,8 @@ _ALIGNMENTS = 3
 _GENERIC = np.exp(1j * np.arange(1, 65)) / np.sqrt(np.arange(1, 65))
 # the room for eigvals' rounding in the spike's test that no peak is below the incumbent
 _SPIKE_ROOM = 1e-8
+# and in the power iteration's test that the real part alone cannot beat the best closing
+_REAL_ROOM = 1e-8
 
 
 class _Slots:
@@ -317,13 +319,21 @@ def _close_mixed(
     # one value per real block (the slot of its first row), repeated over its slots
     collect = (real_owner[:, None] == np.arange(real_owner.max() + 1)[None, :]).astype(float)
     first = np.unique(real_owner, return_index=True)[1]
-    lam, q = _real_eigenvalue(
-        M[:, r[:, None], r[None, :]], np.real(Q[:, r[first], r[first]]), collect
-    )
+    Mrr = M[:, r[:, None], r[None, :]]
+    # its bound lam / max |q_i| is at most rho(Dq Mrr) / max |q_i| <= ||Mrr||_F: where the best
+    # is above that (with room for the rounding of eigvals), it cannot win and is not formed
+    with np.errstate(over="ignore", invalid="ignore"):
+        rows = np.flatnonzero(~(vector_norm(Mrr, (1, 2)) * (1 + _REAL_ROOM) < best))
+    if rows.size == 0:
+        return best, delta
+    lam, q = _real_eigenvalue(Mrr[rows], np.real(Q[rows[:, None], r[first], r[first]]), collect)
     ok = lam > 0
-    full_delta = np.zeros((S, N, N), complex)
+    full_delta = np.zeros((rows.size, N, N), complex)
     full_delta[:, r, r] = np.where(ok[:, None], q[:, real_owner] / np.where(ok, lam, 1)[:, None], 0)
-    keep(_attained(full_delta, ok, structure), full_delta)
+    cand = _attained(full_delta, ok, structure)
+    take = cand > best[rows]
+    best[rows[take]] = cand[take]
+    delta[rows[take]] = full_delta[take]
     return best, delta
 
 
