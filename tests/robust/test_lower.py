@@ -383,7 +383,8 @@ def test_spike_skips_only_rows_without_a_peak_below_the_incumbent(monkeypatch):
 
 def test_power_iteration_skips_the_real_candidate_only_where_it_cannot_win(monkeypatch):
     """The power iteration's real-part-alone candidate (lam / max |q_i| <= ||Mrr||_F) is formed
-    only where the closings before it leave the best below ||Mrr||_F: the same bounds,
+    only where the closings before it leave the best below ||Mrr||_F, and likewise the complex
+    part alone (below ||Mcc||_F): the same bounds,
     perturbations and scalings, to the last bit, as with it formed on every row; on rows where
     it wins and rows where it was skipped, so that the check is not vacuous."""
     from flexsat.robust import lower as L
@@ -395,7 +396,7 @@ def test_power_iteration_skips_the_real_candidate_only_where_it_cannot_win(monke
     M[: S // 2, :2, :2] *= 3.0  # a strong real part on half the rows: there it can win
     b0 = rng.normal(size=(S, N)) + 1j * rng.normal(size=(S, N))
     found = L._power_iteration(M, structure, b0, iterations=5)
-    monkeypatch.setattr(L, "_REAL_ROOM", np.inf)  # formed on every row
+    monkeypatch.setattr(L, "_ALONE_ROOM", np.inf)  # formed on every row
     every = L._power_iteration(M, structure, b0, iterations=5)
     for x, y in zip(found, every, strict=True):
         assert np.array_equal(x, y)
@@ -404,3 +405,5 @@ def test_power_iteration_skips_the_real_candidate_only_where_it_cannot_win(monke
     skipped = ~real_only & (np.linalg.norm(M[:, :2, :2], axis=(1, 2)) * (1 + 1e-8) < lower)
     assert np.sum(real_only) > 10
     assert np.sum(skipped) > 20
+    # and the complex part alone (|lam| / max_k ||Qc_k|| <= ||Mcc||_F), skipped on some rows too
+    assert np.sum(np.linalg.norm(M[:, 2:, 2:], axis=(1, 2)) * (1 + 1e-8) < lower) > 20

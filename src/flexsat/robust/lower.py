@@ -37,8 +37,9 @@ _ALIGNMENTS = 3
 _GENERIC = np.exp(1j * np.arange(1, 65)) / np.sqrt(np.arange(1, 65))
 # the room for eigvals' rounding in the spike's test that no peak is below the incumbent
 _SPIKE_ROOM = 1e-8
-# and in the power iteration's test that the real part alone cannot beat the best closing
-_REAL_ROOM = 1e-8
+# and in the power iteration's tests that the real or the complex part alone cannot beat the
+# best closing
+_ALONE_ROOM = 1e-8
 
 
 class _Slots:
@@ -290,11 +291,11 @@ def _close_mixed(
     best = np.zeros(S)
     delta = np.zeros((S, N, N), complex)
 
-    def keep(cand: np.ndarray, full_delta: np.ndarray) -> None:
-        nonlocal best
-        take = cand > best
-        best = np.where(take, cand, best)
-        delta[take] = full_delta[take]
+    def keep(rows: np.ndarray | slice, cand: np.ndarray, full_delta: np.ndarray) -> None:
+        """Take the candidates (of ``rows``) that beat the best."""
+        take = np.flatnonzero(cand > best[rows])
+        at = np.arange(S)[rows][take]
+        best[at], delta[at] = cand[take], full_delta[take]
 
     if c.size:
         Mrr, Mrc, Mcr, Mcc = (
@@ -302,20 +303,33 @@ def _close_mixed(
         )
         Qc = Q[:, c[:, None], c[None, :]]
         safe_beta = np.where(beta > 1e-14, beta, 1.0)
-        for Dr in (Q[:, r[:, None], r[None, :]] / safe_beta[:, None, None], 0 * Mrr):
-            F = np.eye(r.size) - Mrr @ Dr
+        for alone in (False, True):
+            rows: np.ndarray | slice = slice(None)
+            if alone:
+                # the complex part alone: its bound |lam| / max_k ||Qc_k|| is at most ||Mcc||_F
+                # (|lam| <= ||Qc||_2 ||Mcc||_2); where the best is above that (1e-8 room for the
+                # rounding of eigvals) it cannot win, and is not formed
+                with np.errstate(over="ignore", invalid="ignore"):
+                    rows = np.flatnonzero(~(vector_norm(Mcc, (1, 2)) * (1 + _ALONE_ROOM) < best))
+                if rows.size == 0:
+                    continue
+                Dr = 0 * Mrr[rows]
+            else:
+                Dr = Q[:, r[:, None], r[None, :]] / safe_beta[:, None, None]
+            P = Dr.shape[0]
+            F = np.eye(r.size) - Mrr[rows] @ Dr
             invertible = np.linalg.svd(F, compute_uv=False)[:, -1] > 1e-10
             F = np.where(invertible[:, None, None], F, np.eye(r.size))
-            loop = Mcc + Mcr @ Dr @ np.linalg.solve(F, Mrc)
-            ev = np.linalg.eigvals(Qc @ loop)
-            lam = ev[np.arange(S), np.abs(ev).argmax(axis=1)]
+            loop = Mcc[rows] + Mcr[rows] @ Dr @ np.linalg.solve(F, Mrc[rows])
+            ev = np.linalg.eigvals(Qc[rows] @ loop)
+            lam = ev[np.arange(P), np.abs(ev).argmax(axis=1)]
             ok = invertible & (np.abs(lam) > 1e-14)
-            full_delta = np.zeros((S, N, N), complex)
+            full_delta = np.zeros((P, N, N), complex)
             full_delta[:, r[:, None], r[None, :]] = Dr
             full_delta[:, c[:, None], c[None, :]] = np.where(
-                ok[:, None, None], Qc / np.where(ok, lam, 1)[:, None, None], 0
+                ok[:, None, None], Qc[rows] / np.where(ok, lam, 1)[:, None, None], 0
             )
-            keep(_attained(full_delta, ok, structure), full_delta)
+            keep(rows, _attained(full_delta, ok, structure), full_delta)
     # one value per real block (the slot of its first row), repeated over its slots
     collect = (real_owner[:, None] == np.arange(real_owner.max() + 1)[None, :]).astype(float)
     first = np.unique(real_owner, return_index=True)[1]
@@ -323,17 +337,14 @@ def _close_mixed(
     # its bound lam / max |q_i| is at most rho(Dq Mrr) / max |q_i| <= ||Mrr||_F: where the best
     # is above that (with room for the rounding of eigvals), it cannot win and is not formed
     with np.errstate(over="ignore", invalid="ignore"):
-        rows = np.flatnonzero(~(vector_norm(Mrr, (1, 2)) * (1 + _REAL_ROOM) < best))
+        rows = np.flatnonzero(~(vector_norm(Mrr, (1, 2)) * (1 + _ALONE_ROOM) < best))
     if rows.size == 0:
         return best, delta
     lam, q = _real_eigenvalue(Mrr[rows], np.real(Q[rows[:, None], r[first], r[first]]), collect)
     ok = lam > 0
     full_delta = np.zeros((rows.size, N, N), complex)
     full_delta[:, r, r] = np.where(ok[:, None], q[:, real_owner] / np.where(ok, lam, 1)[:, None], 0)
-    cand = _attained(full_delta, ok, structure)
-    take = cand > best[rows]
-    best[rows[take]] = cand[take]
-    delta[rows[take]] = full_delta[take]
+    keep(rows, _attained(full_delta, ok, structure), full_delta)
     return best, delta
 
 
