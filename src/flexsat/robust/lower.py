@@ -891,8 +891,17 @@ def _descend(parts: _Parts, point: _Point, iterations: int) -> _Point:
         newton = np.where(usable, (s0 * g0 - 1) / np.where(usable, slope, 1.0), 0.0)
         s1 = s0 - newton + (ds_dq * (q1 - q0)).sum(axis=1)
         s1 = np.clip(s1, s0 / 1.1, 1.1 * s0)
-        trial = _Point(parts.take(rows), q1, s1, best.vector[rows])
-        better = best.keep(trial, rows)
+        # a point is no smaller than its real part s max |q_i|: where that is not below the
+        # best (by keep's margin) the trial could not be kept, and is not formed (a rejected
+        # trial: tau shrinks)
+        fits = np.flatnonzero(
+            s1 * np.abs(q1).max(axis=1, initial=0.0) < best.size[rows] * (1 - 1e-12)
+        )
+        better = np.zeros(rows.size, dtype=bool)
+        if fits.size:
+            at = rows[fits]
+            trial = _Point(parts.take(at), q1[fits], s1[fits], best.vector[at])
+            better[fits] = best.keep(trial, at)
         tau[rows] = np.where(better, np.minimum(1.5 * tau[rows], 0.5), 0.2 * tau[rows])
         rows = rows[moving & (tau[rows] > 1e-6)]
     return best
