@@ -35,6 +35,11 @@ _REAL_FIRST_STEPS = 6
 # alignment sweeps of the block directions per evaluation, for several complex blocks
 _ALIGNMENTS = 3
 _GENERIC = np.exp(1j * np.arange(1, 65)) / np.sqrt(np.arange(1, 65))
+# the room for eigvals' rounding in the spike's test that no peak is below the incumbent
+_SPIKE_ROOM = 1e-8
+# and in the power iteration's tests that the real or the complex part alone cannot beat the
+# best closing
+_ALONE_ROOM = 1e-8
 
 
 class _Slots:
@@ -115,7 +120,7 @@ def lower_bound(
     pick = lower.reshape(restarts, S).argmax(axis=0) * S + np.arange(S)
     lower, delta = lower[pick], delta[pick]
     # a bound stands only on an exact perturbation: I - M Delta singular to rounding
-    exact = _singular(M, delta)
+    exact = _singular(M, delta, lower > 0)
     lower = np.where(exact, lower, 0.0)
     delta = np.where(exact[:, None, None], delta, 0.0)
     return lower, delta, d_fixed[pick] * d
@@ -152,6 +157,11 @@ def _power_iteration(
     # the kinds present: the terms of the others are zero and not formed (each is several
     # small numpy calls per iteration, the iteration's cost on the few rows of a late call)
     has_real, has_rep, has_full = bool(is_real.any()), bool(is_rep.any()), bool(is_full.any())
+    # z and b are block by block a multiple of w and a (repeated and real blocks) or of a and w
+    # (full blocks): one coefficient per block and one product (the other vector's terms are
+    # zero), the same to the last bit as the sum of both terms
+    slot_full = is_full[slots.owner]
+    all_real = bool(is_real.all())
     nw = norms(w)
     for it in range(iterations):
         b_before = b
@@ -160,35 +170,39 @@ def _power_iteration(
             qb = np.real(slots.sum(np.conj(b) * a))
         # (nw: w's, from the iteration before)
         na, nb = norms(a), norms(b)
-        na_safe = na + (na <= eps * nb) * (nb + eps)
         wa = slots.sum(np.conj(w) * a)
-        on_w = 0
+        on_w = 0.0
+        if has_full:
+            # (on a, the full blocks' only; the others' are replaced below)
+            on_w = np.where(na > eps * nw, nw / np.maximum(na, _TINY), 0)
         if has_rep:
             size = np.abs(wa)
-            on_w = np.where(is_rep, np.where(size > eps, wa / np.maximum(size, eps), 0), 0)
+            on_w = np.where(is_rep, np.where(size > eps, wa / np.maximum(size, eps), 0), on_w)
         if has_real:
-            qz = np.sign(qb) * nb / na_safe + step * np.real(wa)
-            qz /= np.maximum(np.abs(qz), 1.0)
-            on_w = np.where(is_real, qz, on_w)
-        z = slots.spread(on_w) * w if has_real or has_rep else np.zeros_like(w)
-        if has_full:
-            ratio = np.where(na > eps * nw, nw / np.maximum(na, _TINY), 0)
-            z = z + slots.spread(np.where(is_full, ratio, 0)) * a
+            na_safe = na + (na <= eps * nb) * (nb + eps)
+            # (sign * (nb / na_safe) is (sign * nb) / na_safe exactly: sign is -1, 0 or 1)
+            gain = nb / na_safe
+            qz = np.sign(qb) * gain + step * np.real(wa)
+            # (x / max(|x|, 1) is x clipped to [-1, 1] exactly)
+            qz = np.minimum(np.maximum(qz, -1.0), 1.0)
+            on_w = qz if all_real else np.where(is_real, qz, on_w)
+        z = slots.spread(on_w) * (np.where(slot_full, a, w) if has_full else w)
         w = unit((MrunH @ z[:, :, None])[:, :, 0])
         nw = norms(w)
         wa = slots.sum(np.conj(w) * a)
-        on_a = 0
+        on_a = 0.0
+        if has_full:
+            on_a = np.where(nw > eps * na, na / np.maximum(nw, _TINY), 0)
         if has_rep:
             size = np.abs(wa)
-            on_a = np.where(is_rep, np.where(size > eps, np.conj(wa) / np.maximum(size, eps), 0), 0)
+            on_a = np.where(
+                is_rep, np.where(size > eps, np.conj(wa) / np.maximum(size, eps), 0), on_a
+            )
         if has_real:
-            qb = np.sign(qz) * nb / na_safe + step * np.real(wa)
-            qb /= np.maximum(np.abs(qb), 1.0)
-            on_a = np.where(is_real, qb, on_a)
-        b = slots.spread(on_a) * a if has_real or has_rep else np.zeros_like(a)
-        if has_full:
-            ratio = np.where(nw > eps * na, na / np.maximum(nw, _TINY), 0)
-            b = b + slots.spread(np.where(is_full, ratio, 0)) * w
+            qb = np.sign(qz) * gain + step * np.real(wa)
+            qb = np.minimum(np.maximum(qb, -1.0), 1.0)
+            on_a = qb if all_real else np.where(is_real, qb, on_a)
+        b = slots.spread(on_a) * (np.where(slot_full, w, a) if has_full else a)
         if it % 10 == 9:
             # converged rows leave the iteration; the rest is compressed
             moving = np.abs(b - b_before).max(axis=1) >= 1e-9
@@ -277,11 +291,11 @@ def _close_mixed(
     best = np.zeros(S)
     delta = np.zeros((S, N, N), complex)
 
-    def keep(cand: np.ndarray, full_delta: np.ndarray) -> None:
-        nonlocal best
-        take = cand > best
-        best = np.where(take, cand, best)
-        delta[take] = full_delta[take]
+    def keep(rows: np.ndarray | slice, cand: np.ndarray, full_delta: np.ndarray) -> None:
+        """Take the candidates (of ``rows``) that beat the best."""
+        take = np.flatnonzero(cand > best[rows])
+        at = np.arange(S)[rows][take]
+        best[at], delta[at] = cand[take], full_delta[take]
 
     if c.size:
         Mrr, Mrc, Mcr, Mcc = (
@@ -289,30 +303,48 @@ def _close_mixed(
         )
         Qc = Q[:, c[:, None], c[None, :]]
         safe_beta = np.where(beta > 1e-14, beta, 1.0)
-        for Dr in (Q[:, r[:, None], r[None, :]] / safe_beta[:, None, None], 0 * Mrr):
-            F = np.eye(r.size) - Mrr @ Dr
+        for alone in (False, True):
+            rows: np.ndarray | slice = slice(None)
+            if alone:
+                # the complex part alone: its bound |lam| / max_k ||Qc_k|| is at most ||Mcc||_F
+                # (|lam| <= ||Qc||_2 ||Mcc||_2); where the best is above that (1e-8 room for the
+                # rounding of eigvals) it cannot win, and is not formed
+                with np.errstate(over="ignore", invalid="ignore"):
+                    rows = np.flatnonzero(~(vector_norm(Mcc, (1, 2)) * (1 + _ALONE_ROOM) < best))
+                if rows.size == 0:
+                    continue
+                Dr = 0 * Mrr[rows]
+            else:
+                Dr = Q[:, r[:, None], r[None, :]] / safe_beta[:, None, None]
+            P = Dr.shape[0]
+            F = np.eye(r.size) - Mrr[rows] @ Dr
             invertible = np.linalg.svd(F, compute_uv=False)[:, -1] > 1e-10
             F = np.where(invertible[:, None, None], F, np.eye(r.size))
-            loop = Mcc + Mcr @ Dr @ np.linalg.solve(F, Mrc)
-            ev = np.linalg.eigvals(Qc @ loop)
-            lam = ev[np.arange(S), np.abs(ev).argmax(axis=1)]
+            loop = Mcc[rows] + Mcr[rows] @ Dr @ np.linalg.solve(F, Mrc[rows])
+            ev = np.linalg.eigvals(Qc[rows] @ loop)
+            lam = ev[np.arange(P), np.abs(ev).argmax(axis=1)]
             ok = invertible & (np.abs(lam) > 1e-14)
-            full_delta = np.zeros((S, N, N), complex)
+            full_delta = np.zeros((P, N, N), complex)
             full_delta[:, r[:, None], r[None, :]] = Dr
             full_delta[:, c[:, None], c[None, :]] = np.where(
-                ok[:, None, None], Qc / np.where(ok, lam, 1)[:, None, None], 0
+                ok[:, None, None], Qc[rows] / np.where(ok, lam, 1)[:, None, None], 0
             )
-            keep(_attained(full_delta, ok, structure), full_delta)
+            keep(rows, _attained(full_delta, ok, structure), full_delta)
     # one value per real block (the slot of its first row), repeated over its slots
     collect = (real_owner[:, None] == np.arange(real_owner.max() + 1)[None, :]).astype(float)
     first = np.unique(real_owner, return_index=True)[1]
-    lam, q = _real_eigenvalue(
-        M[:, r[:, None], r[None, :]], np.real(Q[:, r[first], r[first]]), collect
-    )
+    Mrr = M[:, r[:, None], r[None, :]]
+    # its bound lam / max |q_i| is at most rho(Dq Mrr) / max |q_i| <= ||Mrr||_F: where the best
+    # is above that (with room for the rounding of eigvals), it cannot win and is not formed
+    with np.errstate(over="ignore", invalid="ignore"):
+        rows = np.flatnonzero(~(vector_norm(Mrr, (1, 2)) * (1 + _ALONE_ROOM) < best))
+    if rows.size == 0:
+        return best, delta
+    lam, q = _real_eigenvalue(Mrr[rows], np.real(Q[rows[:, None], r[first], r[first]]), collect)
     ok = lam > 0
-    full_delta = np.zeros((S, N, N), complex)
+    full_delta = np.zeros((rows.size, N, N), complex)
     full_delta[:, r, r] = np.where(ok[:, None], q[:, real_owner] / np.where(ok, lam, 1)[:, None], 0)
-    keep(_attained(full_delta, ok, structure), full_delta)
+    keep(rows, _attained(full_delta, ok, structure), full_delta)
     return best, delta
 
 
@@ -339,15 +371,15 @@ def _top_eigenpair(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of x, y (P, 3), without conjugation: x . c = y . c = 0."""
-    return np.stack(
-        [
-            x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1],
-            x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2],
-            x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0],
-        ],
-        axis=1,
-    )
+    """Cross products of x, y (..., 3) along the last axis, without conjugation: x . c =
+    y . c = 0."""
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    y0, y1, y2 = y[..., 0], y[..., 1], y[..., 2]
+    return np.stack([x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0], axis=-1)
+
+
+# the pairs of rows (columns) whose cross products are the candidate eigenvectors
+_FIRST, _SECOND = [0, 0, 1], [1, 2, 2]
 
 
 _CUBE_ROOTS = np.exp(2j * np.pi / 3 * np.arange(3))
@@ -401,12 +433,11 @@ def _top_eigenpair_3(
         second = np.where(others, size, -np.inf).max(axis=1)
         sep = np.where(others, np.abs(lam - top[:, None]), np.inf).min(axis=1)
         B = An - top[:, None, None] * np.eye(3)
-        rows = [_cross(B[:, i], B[:, j]) for i, j in ((0, 1), (0, 2), (1, 2))]
-        cols = [_cross(B[:, :, i], B[:, :, j]) for i, j in ((0, 1), (0, 2), (1, 2))]
-        v, w = (
-            np.stack(c, 1)[idx, np.stack([np.sum(np.abs(x) ** 2, 1) for x in c], 1).argmax(1)]
-            for c in (rows, cols)
-        )
+        # the three cross products of pairs of rows (columns) at once, (P, 3, 3): the largest
+        Bt = np.swapaxes(B, 1, 2)
+        rows = _cross(B[:, _FIRST], B[:, _SECOND])
+        cols = _cross(Bt[:, _FIRST], Bt[:, _SECOND])
+        v, w = (c[idx, (np.abs(c) ** 2).sum(axis=2).argmax(axis=1)] for c in (rows, cols))
         v = v / np.sqrt((np.abs(v) ** 2).sum(axis=1))[:, None]
         wv = (w * v).sum(axis=1)
         cos = np.abs(wv) / np.sqrt((np.abs(w) ** 2).sum(axis=1))
@@ -783,10 +814,16 @@ def _spike(parts: _Parts, point: _Point) -> _Point:
     stepping away from the peak, then bisection.
     """
     P = point.size.size
-    mu_k = np.linalg.eigvals(parts.Mrr * point.q[:, parts.real_owner][:, None, :])
+    A = parts.Mrr * point.q[:, parts.real_owner][:, None, :]
+    # every |mu_k| is at most ||A||_F: where 1 / ||A||_F is above the incumbent's size (with
+    # room for the rounding of eigvals), no peak 1 / Re mu_k is below it, and those rows'
+    # eigenvalues are not formed (on the stacks' final polish, 98 % of the rows)
+    with np.errstate(over="ignore", invalid="ignore"):
+        maybe = np.flatnonzero(~(vector_norm(A, (1, 2)) * point.size * (1 + _SPIKE_ROOM) <= 1))
+    mu_k = np.linalg.eigvals(A[maybe]) if maybe.size else np.zeros((0, A.shape[-1]), complex)
     with np.errstate(divide="ignore", invalid="ignore"):
         peaks = np.where(np.real(mu_k) > 0, 1.0 / np.real(mu_k), np.inf)
-    rows = np.repeat(np.arange(P), peaks.shape[1])
+    rows = np.repeat(maybe, peaks.shape[1])
     peaks = peaks.ravel()
     useful = np.isfinite(peaks) & (peaks < point.size[rows])
     rows, peaks = rows[useful], peaks[useful]
@@ -854,8 +891,17 @@ def _descend(parts: _Parts, point: _Point, iterations: int) -> _Point:
         newton = np.where(usable, (s0 * g0 - 1) / np.where(usable, slope, 1.0), 0.0)
         s1 = s0 - newton + (ds_dq * (q1 - q0)).sum(axis=1)
         s1 = np.clip(s1, s0 / 1.1, 1.1 * s0)
-        trial = _Point(parts.take(rows), q1, s1, best.vector[rows])
-        better = best.keep(trial, rows)
+        # a point is no smaller than its real part s max |q_i|: where that is not below the
+        # best (by keep's margin) the trial could not be kept, and is not formed (a rejected
+        # trial: tau shrinks)
+        fits = np.flatnonzero(
+            s1 * np.abs(q1).max(axis=1, initial=0.0) < best.size[rows] * (1 - 1e-12)
+        )
+        better = np.zeros(rows.size, dtype=bool)
+        if fits.size:
+            at = rows[fits]
+            trial = _Point(parts.take(at), q1[fits], s1[fits], best.vector[at])
+            better[fits] = best.keep(trial, at)
         tau[rows] = np.where(better, np.minimum(1.5 * tau[rows], 0.5), 0.2 * tau[rows])
         rows = rows[moving & (tau[rows] > 1e-6)]
     return best
@@ -956,7 +1002,7 @@ def ascend(
     finite = np.isfinite(new).all(axis=(1, 2))
     better &= finite
     new[~finite] = 0.0
-    better &= _singular(M, new)
+    better = _singular(M, new, better)
     lower = np.where(better, 1 / np.where(better, point.size, 1), lower)
     delta = np.where(better[:, None, None], new, delta)
     return lower, delta
@@ -988,8 +1034,16 @@ def _starts(
     return np.concatenate([q_known, np.repeat(vertices, S, axis=0), *extra])
 
 
-def _singular(M: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """Where I - M Delta is singular to rounding (an exact perturbation), shape (S,)."""
+def _singular(M: np.ndarray, delta: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
+    """Where I - M Delta is singular to rounding (an exact perturbation), shape (S,); with
+    ``where`` (S,) bool, tested only there and False elsewhere (the SVDs of the rows that are no
+    candidate are not formed: each row's test is its own, the same to the last bit)."""
+    if where is not None:
+        exact = np.zeros(M.shape[0], dtype=bool)
+        rows = np.flatnonzero(where)
+        if rows.size:
+            exact[rows] = _singular(M[rows], delta[rows])
+        return exact
     N = M.shape[-1]
     residual = np.linalg.svd(np.eye(N) - M @ delta, compute_uv=False)[:, -1]
     # the scale of I - M Delta's rounding errors (Frobenius norms bound the spectral ones)
@@ -1198,7 +1252,7 @@ def _ascend_real(
     new = np.zeros((S, N, N), complex)
     idx = np.arange(N)
     new[:, idx, idx] = (q_new @ collect.T) / np.where(better, value_new, 1.0)[:, None]
-    better &= _singular(M, new)
+    better = _singular(M, new, better)
     return np.where(better, value_new, lower), np.where(better[:, None, None], new, delta)
 
 
