@@ -181,12 +181,15 @@ class ClusterResult:
         The cluster multiplier Y there (trace 1), in the basis of the top p eigenvectors.
     converged : ndarray of bool, shape (S,)
         The step and the cluster's spread fell below the tolerance.
+    eig : Eigen
+        The balanced matrix's eigen-decomposition at the best point (``evaluate(M, frame)``).
     """
 
     bound: np.ndarray
     frame: Frame
     multiplier: np.ndarray
     converged: np.ndarray
+    eig: Eigen
 
 
 def minimise_cluster(
@@ -197,6 +200,7 @@ def minimise_cluster(
     tol: float,
     max_steps: int,
     prove: float | None = None,
+    eig: Eigen | None = None,
 ) -> ClusterResult:
     """Minimise lambda_max where the top ``p`` eigenvalues meet at the optimum, by sequential
     quadratic programming on the cluster's model (module docstring).
@@ -224,6 +228,9 @@ def minimise_cluster(
         Also stop a row, as converged, once the dual test (:func:`proved`) shows its point
         optimal within this relative accuracy on mu (tested every ``_PROVE_EVERY`` steps: the
         test costs about half a step).
+    eig : Eigen, optional
+        The decomposition at ``frame``, ``evaluate(M, frame)``, where the caller has it (it is
+        not computed again).
 
     Returns
     -------
@@ -236,7 +243,11 @@ def minimise_cluster(
     floors = d_floors(scalings) if scalings.diagonal else None
     sigma = traceless(p)
     C = len(sigma)
-    eig = evaluate(M, frame)
+    if eig is None:
+        eig = evaluate(M, frame)
+    # the best point's decomposition, kept: a row sent back there needs it again (the same
+    # evaluation, row by row, as computing it anew)
+    best_eig = eig.take(np.arange(S))
     best = frame.copy()
     best_bound = eig.certified.copy()
     current = frame.copy()
@@ -305,6 +316,7 @@ def minimise_cluster(
         best.put(kept, trial.take(np.flatnonzero(better)))
         best_bound[kept] = top[better]
         best_Y[kept] = Yn[better]
+        best_eig.put(kept, new.take(np.flatnonzero(better)))
         spread = (new.lam[:, -1] - new.lam[:, N - p]) / np.maximum(np.abs(new.lam[:, -1]), _TINY)
         done = sane & (np.max(np.abs(step), axis=1) <= tol) & (spread <= tol)
         if prove is not None and step_number % _PROVE_EVERY == _PROVE_EVERY - 1:
@@ -321,11 +333,9 @@ def minimise_cluster(
             damping[back] = np.maximum(10 * damping[back], 1e-2)
         keep = ~done & (damping[rows] < 1e6)
         evaluated = new.take(np.flatnonzero(sane))
-        sub = _merge(
-            sub, evaluated, sane, evaluate(M[back], current.take(back)) if back.size else None
-        )
+        sub = _merge(sub, evaluated, sane, best_eig.take(back) if back.size else None)
         rows, sub = rows[keep], sub.take(np.flatnonzero(keep))
-    return ClusterResult(best_bound, best, best_Y, converged)
+    return ClusterResult(best_bound, best, best_Y, converged, best_eig)
 
 
 def proved(

@@ -1103,7 +1103,8 @@ def _cluster_stage(
     """
     S = M.shape[0]
     best = frame.copy()
-    best_bound = evaluate(M, frame).certified
+    at_start = evaluate(M, frame)
+    best_bound = at_start.certified
     settled = np.zeros(S, dtype=bool)
     if M.shape[-1] < 2:
         return best, best_bound, settled, None
@@ -1113,7 +1114,9 @@ def _cluster_stage(
     for attempt in range(_KINK_ROUNDS if basis.diagonal else 0):
         # the cluster: the eigenvalues within _KINK of the top, at least two, and no more than
         # the parameters can hold together (p^2 - 1 conditions)
-        lam = evaluate(M[rows], best.take(rows)).lam
+        # (the first round starts where the stage does: that decomposition is known)
+        here = at_start if attempt == 0 else evaluate(M[rows], best.take(rows))
+        lam = here.lam
         top = lam[:, -1:]
         size = np.sum(lam >= top - _KINK * np.abs(top), axis=1)
         limit = max(2, int(np.sqrt(basis.n_d + basis.n_g)))
@@ -1122,12 +1125,13 @@ def _cluster_stage(
         for p in np.unique(size):
             part = np.flatnonzero(size == p)
             r = rows[part]
-            c = minimise_cluster(M[r], basis, best.take(r), int(p), _KINK_TOL, _KINK_STEPS, tol)
+            c = minimise_cluster(
+                M[r], basis, best.take(r), int(p), _KINK_TOL, _KINK_STEPS, tol, here.take(part)
+            )
             gain = c.bound < best_bound[r]
             best.put(r[gain], c.frame.take(np.flatnonzero(gain)))
             best_bound[r[gain]] = c.bound[gain]
-            eig = evaluate(M[r], c.frame)
-            shown[part] = c.converged & proved(M[r], basis, c.frame, eig, c.multiplier, tol)
+            shown[part] = c.converged & proved(M[r], basis, c.frame, c.eig, c.multiplier, tol)
         settled[rows[shown]] = True
         rows = _unmet(rows[~shown], best_bound, lower, tol)
         if rows.size == 0 or attempt == _KINK_ROUNDS - 1:
