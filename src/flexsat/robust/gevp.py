@@ -138,9 +138,9 @@ def _direction(
     sigma_mu: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The HKM direction (dy, dS, dX) for the Schur system and the iterate in ``parts``
-    (system, A0, E, X, S, S^-1), the right-hand side ``rhs_y``, the target sigma mu and
+    (system, A0, E, X, S, S^-1, X S), the right-hand side ``rhs_y``, the target sigma mu and
     Mehrotra's second-order term ``corr`` (dX_aff dS_aff, or None)."""
-    system, A0a, E, Xa, Sa, Si = parts
+    system, A0a, E, Xa, Sa, Si, XS = parts
     n, K1 = rhs_y.shape
     N = Xa.shape[-1]
     rhs = np.concatenate([rhs_y, np.zeros((n, 1))], axis=1)
@@ -150,7 +150,7 @@ def _direction(
     dS0 = -np.einsum("sk,skij->sij", dy, A0a)
     dS1 = np.einsum("sk,kij->sij", dy[:, : E.shape[0]], E)
     dS = np.stack([dS0, dS1], axis=1)
-    R = sigma_mu[:, None, None, None] * np.eye(N) - Xa @ Sa - Xa @ dS
+    R = sigma_mu[:, None, None, None] * np.eye(N) - XS - Xa @ dS
     if corr is not None:
         R = R - corr
     return dy, dS, hermitian(R @ Si)
@@ -187,12 +187,13 @@ def _level_sdp(
     trace = np.concatenate([basis.trace_d, np.zeros(n_g + 1)])
     y = np.concatenate([x0, np.full((S, 1), 0.1)], axis=1)
 
-    def slacks(y: np.ndarray, rows: slice | np.ndarray = slice(None)) -> np.ndarray:
-        S0 = -np.einsum("sk,skij->sij", y, A0[rows])
+    def slacks(y: np.ndarray, A0y: np.ndarray) -> np.ndarray:
+        """The slacks at y of the rows whose constraint matrices are A0y."""
+        S0 = -np.einsum("sk,skij->sij", y, A0y)
         S1 = np.einsum("sk,kij->sij", y[:, :n_d], E) - floor * eye
         return hermitian(np.stack([S0, S1], axis=1))
 
-    Sl = slacks(y)
+    Sl = slacks(y, A0)
     X = np.broadcast_to(eye, (S, 2, N, N)).astype(complex)
     b = np.zeros(K + 1)
     b[K] = -1.0
@@ -229,7 +230,8 @@ def _level_sdp(
         system = kkt[:n].copy()
         system[:, : K + 1, : K + 1] = H
         # predictor (sigma = 0)
-        parts = (system, A0a, E, Xa, Sa, Si)
+        # (X S enters both directions' right-hand sides: formed once)
+        parts = (system, A0a, E, Xa, Sa, Si, Xa @ Sa)
         dy, dS, dX = _direction(parts, np.broadcast_to(b, (n, K + 1)), None, np.zeros(n))
         ap, ad = _steps(Li, ok, dX, dS)
         mu_aff = np.real(
@@ -247,7 +249,7 @@ def _level_sdp(
         ap, ad = _steps(Li, ok, dX, dS)
         X[active] = hermitian(Xa + ap[:, None, None, None] * dX)
         y[active] = y[active] + ad[:, None] * dy
-        Sl[active] = slacks(y[active], active)
+        Sl[active] = slacks(y[active], A0a)
         if snapshots is not None and window[0] <= step < window[1]:
             snapshots.append(_feasible(A0, E, X, b, kkt))
     return y[:, :K], X[:, 0]
