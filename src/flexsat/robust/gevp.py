@@ -140,7 +140,7 @@ def _direction(
     """The HKM direction (dy, dS, dX) for the Schur system and the iterate in ``parts``
     (system, A0, E, X, S, S^-1, X S), the right-hand side ``rhs_y``, the target sigma mu and
     Mehrotra's second-order term ``corr`` (dX_aff dS_aff, or None)."""
-    system, A0a, E, Xa, Sa, Si, XS = parts
+    system, A0a, E, Xa, _, Si, XS = parts
     n, K1 = rhs_y.shape
     N = Xa.shape[-1]
     rhs = np.concatenate([rhs_y, np.zeros((n, 1))], axis=1)

@@ -35,6 +35,7 @@ cluster (:func:`cluster_multiplier`). Nothing here knows about spacecraft.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,9 +77,11 @@ _PAIR_PARAMETERS = 8
 _PROVE_EVERY = 2
 
 
+@functools.cache
 def traceless(p: int) -> np.ndarray:
     """An orthonormal basis (Frobenius) of the traceless Hermitian p x p matrices: the
-    generalised Gell-Mann matrices, normalised.
+    generalised Gell-Mann matrices, normalised (built once per p, read-only: the dual test
+    asks for it at every call).
 
     Parameters
     ----------
@@ -104,7 +107,9 @@ def traceless(p: int) -> np.ndarray:
         d[:k] = 1.0
         d[k] = -k
         out.append(np.diag(d / np.linalg.norm(d)).astype(complex))
-    return np.array(out).reshape(-1, p, p)
+    basis = np.array(out).reshape(-1, p, p)
+    basis.flags.writeable = False
+    return basis
 
 
 @dataclass(frozen=True)
