@@ -278,9 +278,11 @@ def minimise_cluster(
         kkt[:, F:, F:] = -(_STABILISE * reach / size)[:, None, None] * np.eye(C)
         rhs = np.concatenate([-model.g0, -model.h], axis=1)
         solution, regular = _solve_kkt(kkt, rhs)
+        # the active rows' current point (read three times below)
+        here = current.take(rows)
         if floors is not None:
             # a D parameter at its floor that would fall further is an active bound: held
-            level = relative_d(current.take(rows), scalings)
+            level = relative_d(here, scalings)
             held = (level[:, 1:] <= 2 * floors[1:]) & (solution[:, : n_d - 1] < 0)
             again = np.flatnonzero(np.any(held, axis=1))
             if again.size:
@@ -296,11 +298,11 @@ def minimise_cluster(
         # judged by the bound)
         np.clip(step[:, : n_d - 1], -1.0, 1.0, out=step[:, : n_d - 1])
         if floors is not None:
-            least = floor_steps(current.take(rows), scalings, floors)[:, 1:]
+            least = floor_steps(here, scalings, floors)[:, 1:]
             step[:, : n_d - 1] = np.maximum(step[:, : n_d - 1], least)
         x = np.concatenate([np.zeros((R, 1)), step[:, : n_d - 1]], axis=1)
         y = step[:, n_d - 1 :]
-        trial, E = moved(current.take(rows), scalings, x, y)
+        trial, E = moved(here, scalings, x, y)
         new = evaluate(M[rows], trial)
         # the multiplier, from the old cluster basis to the new one: v' = E v (up to scale)
         Vn, Vo = new.V[:, :, N - p :], sub.V[:, :, N - p :]
@@ -337,8 +339,11 @@ def minimise_cluster(
             Y[back] = best_Y[back]
             damping[back] = np.maximum(10 * damping[back], 1e-2)
         keep = ~done & (damping[rows] < 1e6)
-        evaluated = new.take(np.flatnonzero(sane))
-        sub = _merge(sub, evaluated, sane, best_eig.take(back) if back.size else None)
+        if back.size:
+            sub = _merge(sub, new.take(np.flatnonzero(sane)), sane, best_eig.take(back))
+        else:
+            # every row took its step: the trial's decomposition, row for row
+            sub = new
         rows, sub = rows[keep], sub.take(np.flatnonzero(keep))
     return ClusterResult(best_bound, best, best_Y, converged, best_eig)
 
