@@ -1462,8 +1462,8 @@ def _best_certified(
     which = np.zeros(S, dtype=int)
     every = np.arange(S)
     # the Hermitian parts: the certificate is checked with them (A's Hermitian part is the one
-    # of G's Hermitian part), and they are what is returned (a solver's G may carry rounding)
-    candidates = [(hermitian(D), hermitian(G), c) for D, G, c in candidates]
+    # of G's Hermitian part), and they are what is returned (a solver's G may carry rounding);
+    # formed on the rows checked and returned only (entry by entry, the same numbers)
     for rank in range(len(candidates)):
         pick = order[rank]
         claim = claims[pick, every]
@@ -1473,13 +1473,14 @@ def _best_certified(
         for c in np.unique(pick[rows]):
             r = rows[pick[rows] == c]
             D, G, _ = candidates[c]
-            value = _certify(M[r], D[r], G[r], claim[r])
+            value = _certify(M[r], hermitian(D[r]), hermitian(G[r]), claim[r])
             take = value < best[r]
             best[r[take]], which[r[take]] = value[take], c
     best_D, best_G = np.zeros_like(M), np.zeros_like(M)
     for c, (D, G, _) in enumerate(candidates):
-        rows = which == c
-        best_D[rows], best_G[rows] = D[rows], G[rows]
+        rows = np.flatnonzero(which == c)
+        if rows.size:
+            best_D[rows], best_G[rows] = hermitian(D[rows]), hermitian(G[rows])
     return np.sqrt(np.maximum(best, 0.0)), best_D, best_G
 
 
