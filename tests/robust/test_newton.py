@@ -3,6 +3,9 @@ the smoothed bound's sandwich, and convergence against an independent optimum (A
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from frames import random_frame
@@ -136,3 +139,30 @@ def test_newton_reaches_ab13md_on_complex_and_mixed_diagonal_structures():
     # where Newton's method converged at a smooth point, the bound is AB13MD's (or lower)
     assert np.all(np.sqrt(result.bound[smooth]) <= reference[smooth] * (1 + 1e-6))
     assert np.all(np.sqrt(result.bound) >= 0)
+
+
+def test_newton_does_not_stop_on_the_flat_limit_of_a_vanishing_d():
+    """Started from a neighbour's optimum where a real scalar's D is 4e-7 of the largest (the
+    mixed class stack's row 384, whose optimum lies there), row 381's bound is flat in log D of
+    that block (it tends to a limit 0.45 % above the optimum as D -> 0, its derivatives
+    vanishing with D): the decrement test alone stopped there, "converged". Newton's step
+    raises that D, so the point is not an optimum: the method goes on to AB13MD's bound."""
+    pytest.importorskip("slycot")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import mu_classes
+
+    blocks, stack = mu_classes.class_stack("mixed")
+    sc = Scalings(block_structure(blocks), True)
+    M = stack[[381, 384]]
+    M = M / np.linalg.norm(M, axis=(1, 2))[:, None, None]
+    eye = np.broadcast_to(np.eye(5, dtype=complex), M.shape).copy()
+    own = nt.minimise_bound(M, sc, nt.frame_from(eye, np.zeros_like(eye), sc), 1e-7, 40, 5e-3)
+    # the neighbour's optimum: the last real scalar's D near zero
+    assert nt.relative_d(own.frame, sc)[1, -1] < 1e-5
+    assert own.converged[0]
+    result = nt.minimise_bound(M[:1], sc, own.frame.take([1]), 1e-7, 40, 5e-3)
+    reference, certified = mu_classes.ab13md_bound(M[0], blocks)
+    assert certified
+    assert result.converged[0]
+    assert np.sqrt(result.bound[0]) <= reference * (1 + 1e-6)
+    assert abs(result.bound[0] / own.bound[0] - 1) <= 1e-8

@@ -88,6 +88,11 @@ _GROW = 0.75
 # approached only in the limit, or at the end of a curved valley), at most this many times
 _EXTEND = 1.1
 _EXTENSIONS = 6
+# a D parameter below this relative to the largest, which Newton's step would raise by more
+# than a factor e^_PLATEAU_STEP: the bound is flat there (it tends to a limit as that D -> 0,
+# its derivatives in log D vanish with D) and a small decrement proves nothing
+_PLATEAU = 1e-3
+_PLATEAU_STEP = 0.5
 
 
 @dataclass(frozen=True)
@@ -645,6 +650,28 @@ def _curvatures(eigenvalues: np.ndarray) -> np.ndarray:
     return np.maximum(size, 1e-12 * size.max(axis=-1, keepdims=True) + _TINY)
 
 
+def _on_plateau(
+    relative: np.ndarray,
+    scalings: Scalings,
+    U: np.ndarray,
+    Ug: np.ndarray,
+    curv: np.ndarray,
+    units: np.ndarray,
+) -> np.ndarray:
+    """Rows (S,) where a D parameter below ``_PLATEAU`` of the largest (``relative``, S x n_d:
+    :func:`relative_d`) would rise, relative to the largest, by more than a factor
+    exp(``_PLATEAU_STEP``) under the Newton step (saddle-free, no trust region; U, Ug, curv and
+    units as in :func:`minimise_bound`): the flat limit of the bound as that D -> 0, where its
+    derivatives in log D vanish with D, not an optimum."""
+    step = -np.einsum("sij,sj->si", U, Ug / curv) / units
+    x = np.concatenate([np.zeros((len(step), 1)), step[:, : scalings.n_d - 1]], axis=1)
+    with np.errstate(all="ignore"):
+        log_d = np.log(np.maximum(relative, _TINY))
+        log_new = log_d + scalings.d_unit * x
+        rise = log_new - log_new.max(axis=1, keepdims=True) - log_d
+    return ((relative < _PLATEAU) & (rise > _PLATEAU_STEP)).any(axis=1)
+
+
 def _split(step: np.ndarray, n_d: int) -> tuple[np.ndarray, np.ndarray]:
     """A reduced step (S, K - 1) (the first D parameter held) as (x, y)."""
     x = np.concatenate([np.zeros((len(step), 1)), step[:, : n_d - 1]], axis=1)
@@ -900,9 +927,19 @@ def minimise_bound(
         done &= ok
         stop = ~np.isfinite(value) | ~ok | (radius <= 1e-12 * np.sqrt(np.abs(value)))
         if floors is not None:
+            relative = relative_d(current, scalings)
+            # not done where a small decrement only says that the bound is flat (a D parameter
+            # near zero that the step would raise: the bound tends to a limit above the optimum
+            # there, its derivatives in log D vanishing with that D)
+            check = (done & (relative < _PLATEAU).any(axis=1)).nonzero()[0]
+            if check.size:
+                flat = _on_plateau(
+                    relative[check], scalings, U[check], Ug[check], curv[check], units[check]
+                )
+                done[check[flat]] = False
             # optimal with a D parameter held at its floor is optimal on the floored set only
             # (M's entries spanning 1e9 need D beyond it): done there, but not converged
-            floored = (relative_d(current, scalings)[:, 1:] <= 2 * floors[1:]).any(axis=1)
+            floored = (relative[:, 1:] <= 2 * floors[1:]).any(axis=1)
             stop |= done & floored
             done &= ~floored
         if separation is not None:
