@@ -652,24 +652,25 @@ def _curvatures(eigenvalues: np.ndarray) -> np.ndarray:
 
 def _on_plateau(
     relative: np.ndarray,
+    small: np.ndarray,
     scalings: Scalings,
     U: np.ndarray,
     Ug: np.ndarray,
     curv: np.ndarray,
     units: np.ndarray,
 ) -> np.ndarray:
-    """Rows (S,) where a D parameter below ``_PLATEAU`` of the largest (``relative``, S x n_d:
-    :func:`relative_d`) would rise, relative to the largest, by more than a factor
-    exp(``_PLATEAU_STEP``) under the Newton step (saddle-free, no trust region; U, Ug, curv and
-    units as in :func:`minimise_bound`): the flat limit of the bound as that D -> 0, where its
-    derivatives in log D vanish with D, not an optimum."""
+    """Rows (S,) where a D parameter marked ``small`` (S x n_d; ``relative`` its value relative
+    to the largest, :func:`relative_d`) would rise, relative to the largest, by more than a
+    factor exp(``_PLATEAU_STEP``) under the Newton step (saddle-free, no trust region; U, Ug,
+    curv and units as in :func:`minimise_bound`): the flat limit of the bound as that D -> 0,
+    where its derivatives in log D vanish with D, not an optimum."""
     step = -np.einsum("sij,sj->si", U, Ug / curv) / units
     x = np.concatenate([np.zeros((len(step), 1)), step[:, : scalings.n_d - 1]], axis=1)
     with np.errstate(all="ignore"):
         log_d = np.log(np.maximum(relative, _TINY))
         log_new = log_d + scalings.d_unit * x
         rise = log_new - log_new.max(axis=1, keepdims=True) - log_d
-    return ((relative < _PLATEAU) & (rise > _PLATEAU_STEP)).any(axis=1)
+    return (small & (rise > _PLATEAU_STEP)).any(axis=1)
 
 
 def _split(step: np.ndarray, n_d: int) -> tuple[np.ndarray, np.ndarray]:
@@ -913,6 +914,8 @@ def minimise_bound(
     noise = eig.err.copy()
     radius = _RADIUS * np.sqrt(2 * np.abs(value))
     index = np.arange(S)
+    # whether each row's last step was taken (the first point counts as one)
+    stepped = np.ones(S, dtype=bool)
     current = frame.copy()
     now = out_eig.take(index)
     Ma = M
@@ -928,13 +931,22 @@ def minimise_bound(
         stop = ~np.isfinite(value) | ~ok | (radius <= 1e-12 * np.sqrt(np.abs(value)))
         if floors is not None:
             relative = relative_d(current, scalings)
-            # not done where a small decrement only says that the bound is flat (a D parameter
-            # near zero that the step would raise: the bound tends to a limit above the optimum
-            # there, its derivatives in log D vanishing with that D)
-            check = (done & (relative < _PLATEAU).any(axis=1)).nonzero()[0]
+            # not done where a small decrement only says that the bound is flat: a D parameter
+            # near zero (above its floor, where it is held) that Newton's step would raise, the
+            # bound tending to a limit above the optimum as that D -> 0 (its derivatives in
+            # log D vanish with D); only while the row's steps are taken (after a rejected one
+            # the model is no guide)
+            small = (relative < _PLATEAU) & (relative > 2 * floors)
+            check = (done & stepped & small.any(axis=1)).nonzero()[0]
             if check.size:
                 flat = _on_plateau(
-                    relative[check], scalings, U[check], Ug[check], curv[check], units[check]
+                    relative[check],
+                    small[check],
+                    scalings,
+                    U[check],
+                    Ug[check],
+                    curv[check],
+                    units[check],
                 )
                 done[check[flat]] = False
             # optimal with a D parameter held at its floor is optimal on the floored set only
@@ -963,7 +975,24 @@ def minimise_bound(
             moving = ~finished
             if not moving.any():
                 break
-            index, Ma, value, grad, curv, U, Ug, sep, ok, cert, noise, level, tol, units, radius = (
+            (
+                index,
+                Ma,
+                value,
+                grad,
+                curv,
+                U,
+                Ug,
+                sep,
+                ok,
+                cert,
+                noise,
+                level,
+                tol,
+                units,
+                radius,
+                stepped,
+            ) = (
                 X[moving]
                 for X in (
                     index,
@@ -981,6 +1010,7 @@ def minimise_bound(
                     tol,
                     units,
                     radius,
+                    stepped,
                 )
             )
             current = current.take(moving.nonzero()[0])
@@ -1027,6 +1057,7 @@ def minimise_bound(
         grow = (ratio > _GROW) & (length >= 0.9 * radius)
         radius = np.where(grow, 2.0 * radius, radius)
         keep = accept.nonzero()[0]
+        stepped = accept
         if keep.size:
             current.put(keep, trial.take(keep))
             kept = new.take(keep)
