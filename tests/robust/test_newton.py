@@ -160,7 +160,7 @@ def test_newton_does_not_stop_on_the_flat_limit_of_a_vanishing_d():
     # the neighbour's optimum: the last real scalar's D near zero
     assert nt.relative_d(own.frame, sc)[1, -1] < 1e-5
     assert own.converged[0]
-    result = nt.minimise_bound(M[:1], sc, own.frame.take([1]), 1e-7, 40, 5e-3)
+    result = nt.minimise_bound(M[:1], sc, own.frame.take([1]), 1e-7, 40, 5e-3, flat_limits=True)
     reference, certified = mu_classes.ab13md_bound(M[0], blocks)
     assert certified
     assert result.converged[0]

@@ -902,7 +902,7 @@ def _bounds(
             else:
                 kink = _KINK_FINAL if basis.diagonal else _KINK
                 found, found_bound, settled, found_eig = stage(
-                    Ms[rows], layout, local, tol, steps, kink
+                    Ms[rows], layout, local, tol, steps, kink, basis.diagonal
                 )
             local = found
             better = found_bound <= bound[rows]
@@ -1049,12 +1049,23 @@ def _decrement(tol: float) -> float:
 
 
 def _newton_stage(
-    Ms: np.ndarray, basis: Scalings, start: Frame, tol: float, steps: int, kink: float = _KINK
+    Ms: np.ndarray,
+    basis: Scalings,
+    start: Frame,
+    tol: float,
+    steps: int,
+    kink: float = _KINK,
+    final: bool = False,
 ) -> tuple[Frame, np.ndarray, np.ndarray, Eigen]:
     """Newton's method on the bound, stopping at kinks (top two eigenvalues closer than
     ``kink`` times the top one): the point, its certified bound on mu^2, whether its optimality
-    conditions hold (within ``tol``) and the eigen-decomposition there."""
-    result = minimise_bound(Ms, basis, start, _decrement(tol), steps, kink)
+    conditions hold (within ``tol``) and the eigen-decomposition there. ``final``: the layout
+    is the last one (diagonal scalings are the structure's), so that a point Newton calls
+    optimal is trusted: not where the bound is merely flat as a D -> 0 (``flat_limits``; on
+    the diagonal layout before full Hermitian scalings, which start from it, the test moved
+    the eosat study's LQR bounds both ways, -8.9e-6 to +3.3e-6, through the full layout's
+    other starts)."""
+    result = minimise_bound(Ms, basis, start, _decrement(tol), steps, kink, flat_limits=final)
     settled = result.converged.copy()
     # where it stopped short of its own test (at a kink, or near an optimum approached only as a
     # block's D -> 0), the dual test may show the point optimal already

@@ -802,6 +802,7 @@ def minimise_bound(
     smoothing: np.ndarray | None = None,
     eig: Eigen | None = None,
     terms: Terms | None = None,
+    flat_limits: bool = False,
 ) -> NewtonResult:
     """Minimise lambda_max (or its smoothed version) over the scalings by damped Newton steps.
 
@@ -830,6 +831,13 @@ def minimise_bound(
         The objective's reduced derivatives at ``frame`` where known (``terms.known``): a
         previous result's ``terms`` for the same matrices, point and smoothing. The other rows'
         are formed here; the iteration is the same either way.
+    flat_limits : bool, optional
+        Diagonal scalings: a row is not done, though its decrement is small, while a D
+        parameter below ``_PLATEAU`` of the largest (above its floor) would rise by more than a
+        factor exp(``_PLATEAU_STEP``) under the Newton step and its steps are taken: the bound
+        tends to a limit above the optimum as that D -> 0, its derivatives in log D vanishing
+        with D (a start from a neighbour's point stopped there, 0.45 % above the optimum). For
+        a result that is final (nothing after it that starts from it).
 
     Returns
     -------
@@ -936,19 +944,20 @@ def minimise_bound(
             # bound tending to a limit above the optimum as that D -> 0 (its derivatives in
             # log D vanish with D); only while the row's steps are taken (after a rejected one
             # the model is no guide)
-            small = (relative < _PLATEAU) & (relative > 2 * floors)
-            check = (done & stepped & small.any(axis=1)).nonzero()[0]
-            if check.size:
-                flat = _on_plateau(
-                    relative[check],
-                    small[check],
-                    scalings,
-                    U[check],
-                    Ug[check],
-                    curv[check],
-                    units[check],
-                )
-                done[check[flat]] = False
+            if flat_limits:
+                small = (relative < _PLATEAU) & (relative > 2 * floors)
+                check = (done & stepped & small.any(axis=1)).nonzero()[0]
+                if check.size:
+                    flat = _on_plateau(
+                        relative[check],
+                        small[check],
+                        scalings,
+                        U[check],
+                        Ug[check],
+                        curv[check],
+                        units[check],
+                    )
+                    done[check[flat]] = False
             # optimal with a D parameter held at its floor is optimal on the floored set only
             # (M's entries spanning 1e9 need D beyond it): done there, but not converged
             floored = (relative[:, 1:] <= 2 * floors[1:]).any(axis=1)
