@@ -88,6 +88,11 @@ _GROW = 0.75
 # approached only in the limit, or at the end of a curved valley), at most this many times
 _EXTEND = 1.1
 _EXTENSIONS = 6
+# a D parameter below this relative to the largest, which Newton's step would raise by more
+# than a factor e^_PLATEAU_STEP: the bound is flat there (it tends to a limit as that D -> 0,
+# its derivatives in log D vanish with D) and a small decrement proves nothing
+_PLATEAU = 1e-3
+_PLATEAU_STEP = 0.5
 
 
 @dataclass(frozen=True)
@@ -645,6 +650,29 @@ def _curvatures(eigenvalues: np.ndarray) -> np.ndarray:
     return np.maximum(size, 1e-12 * size.max(axis=-1, keepdims=True) + _TINY)
 
 
+def _on_plateau(
+    relative: np.ndarray,
+    small: np.ndarray,
+    scalings: Scalings,
+    U: np.ndarray,
+    Ug: np.ndarray,
+    curv: np.ndarray,
+    units: np.ndarray,
+) -> np.ndarray:
+    """Rows (S,) where a D parameter marked ``small`` (S x n_d; ``relative`` its value relative
+    to the largest, :func:`relative_d`) would rise, relative to the largest, by more than a
+    factor exp(``_PLATEAU_STEP``) under the Newton step (saddle-free, no trust region; U, Ug,
+    curv and units as in :func:`minimise_bound`): the flat limit of the bound as that D -> 0,
+    where its derivatives in log D vanish with D, not an optimum."""
+    step = -np.einsum("sij,sj->si", U, Ug / curv) / units
+    x = np.concatenate([np.zeros((len(step), 1)), step[:, : scalings.n_d - 1]], axis=1)
+    with np.errstate(all="ignore"):
+        log_d = np.log(np.maximum(relative, _TINY))
+        log_new = log_d + scalings.d_unit * x
+        rise = log_new - log_new.max(axis=1, keepdims=True) - log_d
+    return (small & (rise > _PLATEAU_STEP)).any(axis=1)
+
+
 def _split(step: np.ndarray, n_d: int) -> tuple[np.ndarray, np.ndarray]:
     """A reduced step (S, K - 1) (the first D parameter held) as (x, y)."""
     x = np.concatenate([np.zeros((len(step), 1)), step[:, : n_d - 1]], axis=1)
@@ -774,6 +802,7 @@ def minimise_bound(
     smoothing: np.ndarray | None = None,
     eig: Eigen | None = None,
     terms: Terms | None = None,
+    flat_limits: bool = False,
 ) -> NewtonResult:
     """Minimise lambda_max (or its smoothed version) over the scalings by damped Newton steps.
 
@@ -802,6 +831,13 @@ def minimise_bound(
         The objective's reduced derivatives at ``frame`` where known (``terms.known``): a
         previous result's ``terms`` for the same matrices, point and smoothing. The other rows'
         are formed here; the iteration is the same either way.
+    flat_limits : bool, optional
+        Diagonal scalings: a row is not done, though its decrement is small, while a D
+        parameter below ``_PLATEAU`` of the largest (above its floor) would rise by more than a
+        factor exp(``_PLATEAU_STEP``) under the Newton step and its steps are taken: the bound
+        tends to a limit above the optimum as that D -> 0, its derivatives in log D vanishing
+        with D (a start from a neighbour's point stopped there, 0.45 % above the optimum). For
+        a result that is final (nothing after it that starts from it).
 
     Returns
     -------
@@ -886,6 +922,8 @@ def minimise_bound(
     noise = eig.err.copy()
     radius = _RADIUS * np.sqrt(2 * np.abs(value))
     index = np.arange(S)
+    # whether each row's last step was taken (the first point counts as one)
+    stepped = np.ones(S, dtype=bool)
     current = frame.copy()
     now = out_eig.take(index)
     Ma = M
@@ -900,9 +938,29 @@ def minimise_bound(
         done &= ok
         stop = ~np.isfinite(value) | ~ok | (radius <= 1e-12 * np.sqrt(np.abs(value)))
         if floors is not None:
+            relative = relative_d(current, scalings)
+            # not done where a small decrement only says that the bound is flat: a D parameter
+            # near zero (above its floor, where it is held) that Newton's step would raise, the
+            # bound tending to a limit above the optimum as that D -> 0 (its derivatives in
+            # log D vanish with D); only while the row's steps are taken (after a rejected one
+            # the model is no guide)
+            if flat_limits:
+                small = (relative < _PLATEAU) & (relative > 2 * floors)
+                check = (done & stepped & small.any(axis=1)).nonzero()[0]
+                if check.size:
+                    flat = _on_plateau(
+                        relative[check],
+                        small[check],
+                        scalings,
+                        U[check],
+                        Ug[check],
+                        curv[check],
+                        units[check],
+                    )
+                    done[check[flat]] = False
             # optimal with a D parameter held at its floor is optimal on the floored set only
             # (M's entries spanning 1e9 need D beyond it): done there, but not converged
-            floored = (relative_d(current, scalings)[:, 1:] <= 2 * floors[1:]).any(axis=1)
+            floored = (relative[:, 1:] <= 2 * floors[1:]).any(axis=1)
             stop |= done & floored
             done &= ~floored
         if separation is not None:
@@ -926,7 +984,24 @@ def minimise_bound(
             moving = ~finished
             if not moving.any():
                 break
-            index, Ma, value, grad, curv, U, Ug, sep, ok, cert, noise, level, tol, units, radius = (
+            (
+                index,
+                Ma,
+                value,
+                grad,
+                curv,
+                U,
+                Ug,
+                sep,
+                ok,
+                cert,
+                noise,
+                level,
+                tol,
+                units,
+                radius,
+                stepped,
+            ) = (
                 X[moving]
                 for X in (
                     index,
@@ -944,6 +1019,7 @@ def minimise_bound(
                     tol,
                     units,
                     radius,
+                    stepped,
                 )
             )
             current = current.take(moving.nonzero()[0])
@@ -990,6 +1066,7 @@ def minimise_bound(
         grow = (ratio > _GROW) & (length >= 0.9 * radius)
         radius = np.where(grow, 2.0 * radius, radius)
         keep = accept.nonzero()[0]
+        stepped = accept
         if keep.size:
             current.put(keep, trial.take(keep))
             kept = new.take(keep)
