@@ -138,9 +138,9 @@ def _direction(
     sigma_mu: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The HKM direction (dy, dS, dX) for the Schur system and the iterate in ``parts``
-    (system, A0, E, X, S, S^-1, X S), the right-hand side ``rhs_y``, the target sigma mu and
+    (system, A0, E, X, S^-1, X S), the right-hand side ``rhs_y``, the target sigma mu and
     Mehrotra's second-order term ``corr`` (dX_aff dS_aff, or None)."""
-    system, A0a, E, Xa, _, Si, XS = parts
+    system, A0a, E, Xa, Si, XS = parts
     n, K1 = rhs_y.shape
     N = Xa.shape[-1]
     rhs = np.concatenate([rhs_y, np.zeros((n, 1))], axis=1)
@@ -231,7 +231,7 @@ def _level_sdp(
         system[:, : K + 1, : K + 1] = H
         # predictor (sigma = 0)
         # (X S enters both directions' right-hand sides: formed once)
-        parts = (system, A0a, E, Xa, Sa, Si, Xa @ Sa)
+        parts = (system, A0a, E, Xa, Si, Xa @ Sa)
         dy, dS, dX = _direction(parts, np.broadcast_to(b, (n, K + 1)), None, np.zeros(n))
         ap, ad = _steps(Li, ok, dX, dS)
         mu_aff = np.real(

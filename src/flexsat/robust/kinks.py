@@ -44,6 +44,7 @@ from flexsat.robust.newton import (
     Eigen,
     Frame,
     _bloch,
+    _split,
     d_floors,
     derivative_forms,
     evaluate,
@@ -300,8 +301,7 @@ def minimise_cluster(
         if floors is not None:
             least = floor_steps(here, scalings, floors)[:, 1:]
             step[:, : n_d - 1] = np.maximum(step[:, : n_d - 1], least)
-        x = np.concatenate([np.zeros((R, 1)), step[:, : n_d - 1]], axis=1)
-        y = step[:, n_d - 1 :]
+        x, y = _split(step, n_d)
         trial, E = moved(here, scalings, x, y)
         new = evaluate(M[rows], trial)
         # the multiplier, from the old cluster basis to the new one: v' = E v (up to scale)

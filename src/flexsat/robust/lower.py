@@ -297,6 +297,12 @@ def _close_mixed(
         at = np.arange(S)[rows][take]
         best[at], delta[at] = cand[take], full_delta[take]
 
+    def may_win(part: np.ndarray) -> np.ndarray:
+        """The rows where a candidate whose bound is at most ||part||_F (S, n, n) can beat the
+        best (with room for the rounding of eigvals); it is formed there only."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            return np.flatnonzero(~(vector_norm(part, (1, 2)) * (1 + _ALONE_ROOM) < best))
+
     if c.size:
         Mrr, Mrc, Mcr, Mcc = (
             M[:, i[:, None], j[None, :]] for i, j in ((r, r), (r, c), (c, r), (c, c))
@@ -307,10 +313,8 @@ def _close_mixed(
             rows: np.ndarray | slice = slice(None)
             if alone:
                 # the complex part alone: its bound |lam| / max_k ||Qc_k|| is at most ||Mcc||_F
-                # (|lam| <= ||Qc||_2 ||Mcc||_2); where the best is above that (1e-8 room for the
-                # rounding of eigvals) it cannot win, and is not formed
-                with np.errstate(over="ignore", invalid="ignore"):
-                    rows = np.flatnonzero(~(vector_norm(Mcc, (1, 2)) * (1 + _ALONE_ROOM) < best))
+                # (|lam| <= ||Qc||_2 ||Mcc||_2)
+                rows = may_win(Mcc)
                 if rows.size == 0:
                     continue
                 Dr = 0 * Mrr[rows]
@@ -334,10 +338,8 @@ def _close_mixed(
     collect = (real_owner[:, None] == np.arange(real_owner.max() + 1)[None, :]).astype(float)
     first = np.unique(real_owner, return_index=True)[1]
     Mrr = M[:, r[:, None], r[None, :]]
-    # its bound lam / max |q_i| is at most rho(Dq Mrr) / max |q_i| <= ||Mrr||_F: where the best
-    # is above that (with room for the rounding of eigvals), it cannot win and is not formed
-    with np.errstate(over="ignore", invalid="ignore"):
-        rows = np.flatnonzero(~(vector_norm(Mrr, (1, 2)) * (1 + _ALONE_ROOM) < best))
+    # its bound lam / max |q_i| is at most rho(Dq Mrr) / max |q_i| <= ||Mrr||_F
+    rows = may_win(Mrr)
     if rows.size == 0:
         return best, delta
     lam, q = _real_eigenvalue(Mrr[rows], np.real(Q[rows[:, None], r[first], r[first]]), collect)

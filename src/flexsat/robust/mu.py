@@ -738,6 +738,20 @@ def _bounds(
         (identity, np.zeros_like(Ms), _largest_gram(Ms)),
         (*_normalised(*osborne.matrices()), _largest_gram(balanced(Ms, osborne))),
     ]
+
+    def add_candidate(
+        rows: np.ndarray, D: np.ndarray, G: np.ndarray, claim: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Scalings D, G of some rows, and the bound on mu^2 their solver claims, as a
+        candidate of :func:`_best_certified` (D = I, G = 0 and no claim on the other rows);
+        returns its D, G (S, N, N)."""
+        D_all, G_all = identity.copy(), np.zeros_like(Ms)
+        D_all[rows], G_all[rows] = D, G
+        claimed = np.full(S, np.inf)
+        claimed[rows] = claim
+        candidates.append((D_all, G_all, claimed))
+        return D_all, G_all
+
     # full Hermitian scalings contain the diagonal ones: the diagonal optimum first (a smaller,
     # better conditioned problem), then the full one from there where that is not settled
     first = basis if basis.diagonal else Scalings(structure, hermitian=False)
@@ -819,11 +833,7 @@ def _bounds(
             Ms[rows], basis, *at.matrices(), low, tol, settle=_DINKELBACH_GAP / 2
         )
         proof = _certify(Ms[rows], D, G, found)
-        D_all, G_all = identity.copy(), np.zeros_like(Ms)
-        D_all[rows], G_all[rows] = D, G
-        claimed = np.full(S, np.inf)
-        claimed[rows] = found
-        candidates.append((D_all, G_all, claimed))
+        add_candidate(rows, D, G, found)
         reached = np.sqrt(np.maximum(proof, 0.0))
         with np.errstate(invalid="ignore"):
             done = (proof < bound[rows]) & (
@@ -841,11 +851,7 @@ def _bounds(
                 Ms[rows[rest]], basis, D[rest], G[rest], level, _FINAL_FLOOR, _FINAL_GAP
             )
             proof_l = _certify(Ms[rows[rest]], D_l, G_l, claim)
-            D_all, G_all = identity.copy(), np.zeros_like(Ms)
-            D_all[rows[rest]], G_all[rows[rest]] = D_l, G_l
-            claimed = np.full(S, np.inf)
-            claimed[rows[rest]] = claim
-            candidates.append((D_all, G_all, claimed))
+            add_candidate(rows[rest], D_l, G_l, claim)
             lower_l = np.max([dual_lower_bound(Ms[rows[rest]], basis, W) for W in duals], axis=0)
             better = proof_l < proof[rest]
             proof[rest[better]] = proof_l[better]
@@ -976,12 +982,7 @@ def _bounds(
             found, Dc, Gc = minimise_by_centres(
                 balanced(Ms[rows], at), layout, g0, lower[rows], tol, max_iterations
             )
-            D, G = identity.copy(), np.zeros_like(Ms)
-            D[rows], G[rows] = _composed(at, Dc, Gc)
-            claimed = np.full(S, np.inf)
-            claimed[rows] = found
-            candidates.append((D, G, claimed))
-            return found, D, G
+            return (found, *add_candidate(rows, *_composed(at, Dc, Gc), found))
 
         rows = hard
         for k in range(2):
@@ -1017,11 +1018,7 @@ def _bounds(
             if rows.size and (first.n_d + first.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE:
                 meet = functools.partial(_rows_of, lower_of, rows)
                 found, found_bound, _, _ = _cluster_stage(Ms[rows], first, at, tol, steps, meet)
-                D_c, G_c = identity.copy(), np.zeros_like(Ms)
-                D_c[rows], G_c[rows] = found.matrices()
-                claimed = np.full(S, np.inf)
-                claimed[rows] = found_bound
-                candidates.append((*_normalised(D_c, G_c), claimed))
+                add_candidate(rows, *_normalised(*found.matrices()), found_bound)
     upper, D, G = _best_certified(Ms, candidates)
     # where a gap is left with real blocks: descent over the perturbation's real parameters
     # (where it has not run from the same bound)

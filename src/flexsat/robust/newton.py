@@ -665,7 +665,7 @@ def _on_plateau(
     curv and units as in :func:`minimise_bound`): the flat limit of the bound as that D -> 0,
     where its derivatives in log D vanish with D, not an optimum."""
     step = -np.einsum("sij,sj->si", U, Ug / curv) / units
-    x = np.concatenate([np.zeros((len(step), 1)), step[:, : scalings.n_d - 1]], axis=1)
+    x, _ = _split(step, scalings.n_d)
     with np.errstate(all="ignore"):
         log_d = np.log(np.maximum(relative, _TINY))
         log_new = log_d + scalings.d_unit * x
