@@ -45,10 +45,9 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
 
 Lower bound: the perturbation read off the bound's top eigenvector (or the best combination of
 the top pair), and the power iteration of :mod:`flexsat.robust.lower`, started there; with real
-blocks, the ascent over the real parameters (from every vertex of their box, or only from the
-perturbation and its orthant's vertex where it is within tol of the upper bound). The bound
-returned is the exact value of a perturbation: Delta with det(I - M Delta) = 0,
-lower = 1 / sigma_max(Delta), never above the upper bound.
+blocks, the ascent over the real parameters (from every vertex of their box) where the gap is
+still beyond tol. The bound returned is the exact value of a perturbation: Delta with
+det(I - M Delta) = 0, lower = 1 / sigma_max(Delta), never above the upper bound.
 """
 
 from __future__ import annotations
@@ -118,10 +117,6 @@ _SOFTMAX_RANK = 4
 # _FLOOR (the matrices have unit Frobenius norm), the first margin that passes
 _MARGINS = (0.0, 1e-13, 1e-11, 1e-9, 1e-7, 1e-5, 1e-3, 1e-1)
 _FLOOR = 1e-10
-# the real-parameter ascent of the lower bound runs wherever it is further than this below
-# the upper bound (relative): cheap on the few rows within tol, and it makes the bound exact
-# where the two meet
-_EXACT = 1e-9
 # one repeated scalar block: an eigenvalue's rounding allowance tau = _EIG_ROUNDING r eps kappa
 # (||M||_F = 1), and the imaginary parts up to _EIG_DOUBT tau that leave the upper bound to the
 # D-G solver
@@ -238,7 +233,10 @@ def mu(
         Block structure in ``mussv``'s convention: ``[-r, 0]`` repeated real scalar,
         ``[r, 0]`` repeated complex scalar, ``[r, c]`` full complex r x c block.
     tol : float, optional
-        Relative accuracy of the optimal D-G upper bound, 0 < tol < 1.
+        Relative accuracy, 0 < tol < 1: of the optimal D-G upper bound, and the gap
+        (upper - lower) / upper to which the lower bound is refined where the upper bound is
+        mu (no stage refines a matrix further once its gap is within tol; a smaller tol
+        refines both bounds).
     max_iterations : int, optional
         Limit (>= 1) on the iterations of each upper-bound solver (Newton's method uses at most
         24 of them, the method of centres all).
@@ -1020,21 +1018,15 @@ def _bounds(
                 found, found_bound, _, _ = _cluster_stage(Ms[rows], first, at, tol, steps, meet)
                 add_candidate(rows, *_normalised(*found.matrices()), found_bound)
     upper, D, G = _best_certified(Ms, candidates)
-    # where a gap is left with real blocks: descent over the perturbation's real parameters
-    # (where it has not run from the same bound)
-    # (and on the stopped rows where the lower bound is far below: a curve's lower bound)
+    # where a gap beyond tol is left with real blocks: descent over the perturbation's real
+    # parameters (where it has not run from the same bound); and on the stopped rows where the
+    # lower bound is far below (a curve's lower bound). A gap within tol is what was asked
+    # for, as everywhere else: the bounds are not refined past it (a smaller tol refines both)
     gap = upper - lower
-    wanted = np.where(stopped, gap > _STOPPED_GAP * upper, gap > _EXACT * upper)
+    wanted = np.where(stopped, gap > _STOPPED_GAP * upper, gap > tol * upper)
     rest = np.flatnonzero(wanted & (lower != ascended))
     if rest.size and structure.has_real:
-        # a perturbation within tol of the upper bound is near mu already: a polish of it (its
-        # own start and its orthant's vertex) instead of a search from every vertex of the box
-        close = (gap[rest] <= tol * upper[rest]) & (lower[rest] > 0)
-        for part, local in ((rest[~close], False), (rest[close], True)):
-            if part.size:
-                lower[part], delta[part] = ascend(
-                    Ms[part], structure, delta[part], lower[part], local=local
-                )
+        lower[rest], delta[rest] = ascend(Ms[rest], structure, delta[rest], lower[rest])
     return (upper, np.minimum(lower, upper), delta, D, G), stopped
 
 
