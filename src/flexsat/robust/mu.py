@@ -92,6 +92,9 @@ _DECREMENT = 1e-2
 # every _COARSE-th matrix of a stack is solved first to start the rest
 _COARSE = 8
 _COARSE_STEPS = 12
+# the coarse solve's step extensions (newton.minimise_bound): none, its points being only the
+# rest's starts (the trials cost more than the iterations they save there)
+_COARSE_EXTENSIONS = 0
 # relative separation of the top two eigenvalues below which the optimum is taken for a kink
 _KINK = 1e-2
 # Newton's kink test where the diagonal layout is the final one (no full Hermitian solve after
@@ -756,7 +759,11 @@ def _bounds(
     # better conditioned problem), then the full one from there where that is not settled
     first = basis if basis.diagonal else Scalings(structure, hermitian=False)
     osborne = _frame_of_block_scalings(d_osborne, first)
-    frame = _warm_start(Ms, first, osborne, _decrement(tol), min(steps, _COARSE_STEPS))
+    # (the coarse solve without step extensions only where the diagonal layout is the final
+    # one: the full Hermitian layout's stages are sensitive to their start, and the repeated
+    # class stack's bounds moved by -1.8e-3 to +7.5e-3 with them)
+    extensions = _COARSE_EXTENSIONS if basis.diagonal else None
+    frame = _warm_start(Ms, first, osborne, _decrement(tol), min(steps, _COARSE_STEPS), extensions)
     # (the first stage takes every row: the bound there is set by it)
     bound = np.full(S, np.inf)
     trusted = np.zeros(S, dtype=bool)
@@ -1331,9 +1338,17 @@ def _normalised(D: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return D * factor[:, None, None], G * factor[:, None, None]
 
 
-def _warm_start(M: np.ndarray, basis: Scalings, osborne: Frame, tol: float, steps: int) -> Frame:
+def _warm_start(
+    M: np.ndarray,
+    basis: Scalings,
+    osborne: Frame,
+    tol: float,
+    steps: int,
+    extensions: int | None = None,
+) -> Frame:
     """Start for Newton's method: Osborne balancing, or for a long stack the solution on every
-    ``_COARSE``-th matrix interpolated along it.
+    ``_COARSE``-th matrix interpolated along it (``extensions``: the coarse solve's step
+    extensions, :func:`flexsat.robust.newton.minimise_bound`'s; None: its default).
 
     A stack is usually a frequency response, whose optimal scalings vary smoothly from one
     matrix to the next: solving a coarse subset from the balancing start and interpolating the
@@ -1345,7 +1360,8 @@ def _warm_start(M: np.ndarray, basis: Scalings, osborne: Frame, tol: float, step
     if S < 4 * _COARSE:
         return osborne
     coarse = np.unique(np.r_[np.arange(0, S, _COARSE), S - 1])
-    first = minimise_bound(M[coarse], basis, osborne.take(coarse), tol, steps, _KINK)
+    more = {} if extensions is None else {"extensions": extensions}
+    first = minimise_bound(M[coarse], basis, osborne.take(coarse), tol, steps, _KINK, **more)
     D, G = _normalised(*first.frame.matrices())
     where = np.arange(S)
     if basis.diagonal:

@@ -803,6 +803,7 @@ def minimise_bound(
     eig: Eigen | None = None,
     terms: Terms | None = None,
     flat_limits: bool = False,
+    extensions: int = _EXTENSIONS,
 ) -> NewtonResult:
     """Minimise lambda_max (or its smoothed version) over the scalings by damped Newton steps.
 
@@ -838,6 +839,11 @@ def minimise_bound(
         tends to a limit above the optimum as that D -> 0, its derivatives in log D vanishing
         with D (a start from a neighbour's point stopped there, 0.45 % above the optimum). For
         a result that is final (nothing after it that starts from it).
+    extensions : int, optional
+        The most times a kept step whose decrease beats its model's by ``_EXTEND`` is tried
+        doubled again (each trial an eigen-decomposition of those rows; default
+        ``_EXTENSIONS``, 0: none). For a start that later solves refine (a warm start's
+        coarse solve), where the trials cost more than the few iterations they save.
 
     Returns
     -------
@@ -1044,7 +1050,7 @@ def minimise_bound(
         rows = longer.nonzero()[0]
         factor = 1.0
         reach = np.abs(step[:, : n_d - 1]).max(axis=1, initial=0.0)
-        for _ in range(_EXTENSIONS):
+        for _ in range(extensions):
             rows = rows[2.0 * factor * reach[rows] <= _LOG_REACH]
             if rows.size == 0:
                 break
