@@ -141,6 +141,30 @@ def test_newton_reaches_ab13md_on_complex_and_mixed_diagonal_structures():
     assert np.all(np.sqrt(result.bound) >= 0)
 
 
+def test_newton_without_step_extensions_reaches_the_same_optimum():
+    """``extensions=0`` (the warm start's coarse solve) only drops the doubled-step trials: on
+    the mixed class stack's coarse rows (every 8th, as that solve sees them; the trials change
+    28 of the 125 trajectories), where both converge the bound is the same, and AB13MD's."""
+    pytest.importorskip("slycot")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import mu_classes
+
+    blocks, stack = mu_classes.class_stack("mixed")
+    sc = Scalings(block_structure(blocks), True)
+    M = stack[::8]
+    M = M / np.linalg.norm(M, axis=(1, 2))[:, None, None]
+    eye = np.broadcast_to(np.eye(M.shape[-1], dtype=complex), M.shape).copy()
+    start = nt.frame_from(eye, np.zeros_like(eye), sc)
+    plain = nt.minimise_bound(M, sc, start, 1e-10, 60, 5e-3, extensions=0)
+    extended = nt.minimise_bound(M, sc, start, 1e-10, 60, 5e-3)
+    assert np.sum(plain.bound != extended.bound) >= 10
+    both = plain.converged & extended.converged
+    assert both.sum() >= 80
+    assert np.allclose(plain.bound[both], extended.bound[both], rtol=1e-6)
+    reference = np.array([mu_classes.ab13md_bound(m, blocks)[0] for m in M[both]])
+    assert np.all(np.sqrt(plain.bound[both]) <= reference * (1 + 1e-6))
+
+
 def test_newton_does_not_stop_on_the_flat_limit_of_a_vanishing_d():
     """Started from a neighbour's optimum where a real scalar's D is 4e-7 of the largest (the
     mixed class stack's row 384, whose optimum lies there), row 381's bound is flat in log D of
