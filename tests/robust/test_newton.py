@@ -190,3 +190,31 @@ def test_newton_does_not_stop_on_the_flat_limit_of_a_vanishing_d():
     assert result.converged[0]
     assert np.sqrt(result.bound[0]) <= reference * (1 + 1e-6)
     assert abs(result.bound[0] / own.bound[0] - 1) <= 1e-8
+
+
+def test_newton_stops_creeping_rows_not_converged():
+    """``creep``: from that iteration on, a row whose decrement fell by less than 10x over the
+    last 4 iterations stops, not converged (the mixed class stack's rows 580-624, where a real
+    block's D -> 0 along a curved valley). The other rows' trajectories are untouched (the
+    same bounds, bitwise), and a stopped row's bound is the point reached so far on the same
+    trajectory: no lower than the full pass's (every kept step lowers it), and a valid bound
+    (not below AB13MD's)."""
+    pytest.importorskip("slycot")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import mu_classes
+
+    blocks, stack = mu_classes.class_stack("mixed")
+    sc = Scalings(block_structure(blocks), True)
+    M = stack[580:625]
+    M = M / np.linalg.norm(M, axis=(1, 2))[:, None, None]
+    eye = np.broadcast_to(np.eye(M.shape[-1], dtype=complex), M.shape).copy()
+    start = nt.frame_from(eye, np.zeros_like(eye), sc)
+    full = nt.minimise_bound(M, sc, start, 1e-7, 24, 5e-3, flat_limits=True)
+    early = nt.minimise_bound(M, sc, start, 1e-7, 24, 5e-3, flat_limits=True, creep=14)
+    stopped = ~early.converged & ~early.kink
+    assert stopped.sum() > (~full.converged & ~full.kink).sum()
+    assert np.all(full.converged[early.converged])
+    assert np.array_equal(early.bound[early.converged], full.bound[early.converged])
+    assert np.all(early.bound[stopped] >= full.bound[stopped] * (1 - 1e-12))
+    reference = np.array([mu_classes.ab13md_bound(m, blocks)[0] for m in M])
+    assert np.all(np.sqrt(early.bound) >= reference * (1 - 1e-8))

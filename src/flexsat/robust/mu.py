@@ -89,6 +89,12 @@ _TINY = 1e-300
 _NEWTON_MAX_STEPS = 24
 # Newton's method stops at a decrement of _DECREMENT tol (relative, see _decrement)
 _DECREMENT = 1e-2
+# where the diagonal layout is the final one, Newton's main pass stops a row that creeps (its
+# decrement fell by less than 10x over 4 iterations, newton.minimise_bound(creep=)) from this
+# iteration on, not converged: the cluster stage then finishes it (the mixed class stack's
+# rows along a curved valley as a real block's D -> 0, which ran all _NEWTON_MAX_STEPS; from
+# 8 or 12 on, more rows near kinks went to the cluster stage than its rounds' fixed costs pay)
+_NEWTON_CREEP = 14
 # every _COARSE-th matrix of a stack is solved first to start the rest
 _COARSE = 8
 _COARSE_STEPS = 12
@@ -1068,8 +1074,12 @@ def _newton_stage(
     optimal is trusted: not where the bound is merely flat as a D -> 0 (``flat_limits``; on
     the diagonal layout before full Hermitian scalings, which start from it, the test moved
     the eosat study's LQR bounds both ways, -8.9e-6 to +3.3e-6, through the full layout's
-    other starts)."""
-    result = minimise_bound(Ms, basis, start, _decrement(tol), steps, kink, flat_limits=final)
+    other starts), and rows that creep stop from iteration ``_NEWTON_CREEP`` on (not
+    settled: the cluster stage takes them)."""
+    creep = _NEWTON_CREEP if final else None
+    result = minimise_bound(
+        Ms, basis, start, _decrement(tol), steps, kink, flat_limits=final, creep=creep
+    )
     settled = result.converged.copy()
     # where it stopped short of its own test (at a kink, or near an optimum approached only as a
     # block's D -> 0), the dual test may show the point optimal already

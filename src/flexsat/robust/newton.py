@@ -93,6 +93,10 @@ _EXTENSIONS = 6
 # its derivatives in log D vanish with D) and a small decrement proves nothing
 _PLATEAU = 1e-3
 _PLATEAU_STEP = 0.5
+# minimise_bound(creep=): a row creeps where its Newton decrement fell by less than a factor
+# _CREEP_FALL over the last _CREEP_SPAN iterations
+_CREEP_SPAN = 4
+_CREEP_FALL = 10.0
 
 
 @dataclass(frozen=True)
@@ -804,6 +808,7 @@ def minimise_bound(
     terms: Terms | None = None,
     flat_limits: bool = False,
     extensions: int = _EXTENSIONS,
+    creep: int | None = None,
 ) -> NewtonResult:
     """Minimise lambda_max (or its smoothed version) over the scalings by damped Newton steps.
 
@@ -844,6 +849,11 @@ def minimise_bound(
         doubled again (each trial an eigen-decomposition of those rows; default
         ``_EXTENSIONS``, 0: none). For a start that later solves refine (a warm start's
         coarse solve), where the trials cost more than the few iterations they save.
+    creep : int, optional
+        From this iteration on, a row whose Newton decrement fell by less than a factor
+        ``_CREEP_FALL`` over the last ``_CREEP_SPAN`` iterations stops there, not converged
+        (an optimum approached along a curved valley, or a kink approached slowly: later
+        stages that start from the point do better). None: rows go on to ``max_steps``.
 
     Returns
     -------
@@ -930,6 +940,8 @@ def minimise_bound(
     index = np.arange(S)
     # whether each row's last step was taken (the first point counts as one)
     stepped = np.ones(S, dtype=bool)
+    # each row's decrements of the last _CREEP_SPAN iterations (oldest first), for ``creep``
+    history = np.full((S, _CREEP_SPAN), np.inf)
     current = frame.copy()
     now = out_eig.take(index)
     Ma = M
@@ -974,6 +986,10 @@ def minimise_bound(
             kink[index[flat]] = True
             stop |= flat
             done &= ~flat
+        if creep is not None:
+            if iteration >= creep:
+                stop |= ~done & (decrement * _CREEP_FALL > history[:, 0])
+            history = np.concatenate([history[:, 1:], decrement[:, None]], axis=1)
         converged[index[done]] = True
         finished = done | stop | (iteration == max_steps)
         if finished.any():
@@ -1007,6 +1023,7 @@ def minimise_bound(
                 units,
                 radius,
                 stepped,
+                history,
             ) = (
                 X[moving]
                 for X in (
@@ -1026,6 +1043,7 @@ def minimise_bound(
                     units,
                     radius,
                     stepped,
+                    history,
                 )
             )
             current = current.take(moving.nonzero()[0])
