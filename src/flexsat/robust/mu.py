@@ -88,9 +88,18 @@ _TINY = 1e-300
 _NEWTON_MAX_STEPS = 24
 # Newton's method stops at a decrement of _DECREMENT tol (relative, see _decrement)
 _DECREMENT = 1e-2
+# where the diagonal layout is the final one, Newton's main pass stops a row that creeps (its
+# decrement fell by less than 10x over 4 iterations, newton.minimise_bound(creep=)) from this
+# iteration on, not converged: the cluster stage then finishes it (the mixed class stack's
+# rows along a curved valley as a real block's D -> 0, which ran all _NEWTON_MAX_STEPS; from
+# 8 or 12 on, more rows near kinks went to the cluster stage than its rounds' fixed costs pay)
+_NEWTON_CREEP = 14
 # every _COARSE-th matrix of a stack is solved first to start the rest
 _COARSE = 8
 _COARSE_STEPS = 12
+# the coarse solve's step extensions (newton.minimise_bound): none, its points being only the
+# rest's starts (the trials cost more than the iterations they save there)
+_COARSE_EXTENSIONS = 0
 # relative separation of the top two eigenvalues below which the optimum is taken for a kink
 _KINK = 1e-2
 # Newton's kink test where the diagonal layout is the final one (no full Hermitian solve after
@@ -754,7 +763,11 @@ def _bounds(
     # better conditioned problem), then the full one from there where that is not settled
     first = basis if basis.diagonal else Scalings(structure, hermitian=False)
     osborne = _frame_of_block_scalings(d_osborne, first)
-    frame = _warm_start(Ms, first, osborne, _decrement(tol), min(steps, _COARSE_STEPS))
+    # (the coarse solve without step extensions only where the diagonal layout is the final
+    # one: the full Hermitian layout's stages are sensitive to their start, and the repeated
+    # class stack's bounds moved by -1.8e-3 to +7.5e-3 with them)
+    extensions = _COARSE_EXTENSIONS if basis.diagonal else None
+    frame = _warm_start(Ms, first, osborne, _decrement(tol), min(steps, _COARSE_STEPS), extensions)
     # (the first stage takes every row: the bound there is set by it)
     bound = np.full(S, np.inf)
     trusted = np.zeros(S, dtype=bool)
@@ -1053,8 +1066,12 @@ def _newton_stage(
     optimal is trusted: not where the bound is merely flat as a D -> 0 (``flat_limits``; on
     the diagonal layout before full Hermitian scalings, which start from it, the test moved
     the eosat study's LQR bounds both ways, -8.9e-6 to +3.3e-6, through the full layout's
-    other starts)."""
-    result = minimise_bound(Ms, basis, start, _decrement(tol), steps, kink, flat_limits=final)
+    other starts), and rows that creep stop from iteration ``_NEWTON_CREEP`` on (not
+    settled: the cluster stage takes them)."""
+    creep = _NEWTON_CREEP if final else None
+    result = minimise_bound(
+        Ms, basis, start, _decrement(tol), steps, kink, flat_limits=final, creep=creep
+    )
     settled = result.converged.copy()
     # where it stopped short of its own test (at a kink, or near an optimum approached only as a
     # block's D -> 0), the dual test may show the point optimal already
@@ -1323,9 +1340,17 @@ def _normalised(D: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return D * factor[:, None, None], G * factor[:, None, None]
 
 
-def _warm_start(M: np.ndarray, basis: Scalings, osborne: Frame, tol: float, steps: int) -> Frame:
+def _warm_start(
+    M: np.ndarray,
+    basis: Scalings,
+    osborne: Frame,
+    tol: float,
+    steps: int,
+    extensions: int | None = None,
+) -> Frame:
     """Start for Newton's method: Osborne balancing, or for a long stack the solution on every
-    ``_COARSE``-th matrix interpolated along it.
+    ``_COARSE``-th matrix interpolated along it (``extensions``: the coarse solve's step
+    extensions, :func:`flexsat.robust.newton.minimise_bound`'s; None: its default).
 
     A stack is usually a frequency response, whose optimal scalings vary smoothly from one
     matrix to the next: solving a coarse subset from the balancing start and interpolating the
@@ -1337,7 +1362,8 @@ def _warm_start(M: np.ndarray, basis: Scalings, osborne: Frame, tol: float, step
     if S < 4 * _COARSE:
         return osborne
     coarse = np.unique(np.r_[np.arange(0, S, _COARSE), S - 1])
-    first = minimise_bound(M[coarse], basis, osborne.take(coarse), tol, steps, _KINK)
+    more = {} if extensions is None else {"extensions": extensions}
+    first = minimise_bound(M[coarse], basis, osborne.take(coarse), tol, steps, _KINK, **more)
     D, G = _normalised(*first.frame.matrices())
     where = np.arange(S)
     if basis.diagonal:
