@@ -289,3 +289,31 @@ def test_full_hermitian_scalings_are_never_looser_than_diagonal_ones():
         F = M.conj().T @ bounds.D @ M + 1j * (bounds.G @ M - M.conj().T @ bounds.G)
         top = _hermitian_max_eig(F - beta**2 * bounds.D)
         assert top <= 1e-9 * np.linalg.norm(bounds.D, 2)
+
+
+def test_tol_is_the_accuracy_of_both_bounds():
+    """``tol`` governs the lower bound too (issue 11): no stage refines a matrix past it, and a
+    smaller tol refines both bounds. On every 10th matrix of the mixed class stack, the
+    matrices where the D-G bound is mu (the gap closes below 1e-8 at tol = 1e-8): at the
+    default tol 1e-4 each gap is within it (not driven to 1e-9 as before), at 1e-8 the median
+    gap is far smaller, and each run's bounds bracket the other's (both are certified: an
+    upper bound by its D, G; a lower one by its perturbation)."""
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("slycot")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import mu_classes
+
+    blocks, stack = mu_classes.class_stack("mixed")
+    M = stack[::10]
+    fine = mu(M, blocks, tol=1e-8)
+    coarse = mu(M, blocks)
+    met = fine.gap <= 1e-8
+    assert met.sum() >= 50
+    assert np.all(coarse.gap[met] <= 1e-4)
+    assert np.median(fine.gap[met]) <= 1e-3 * np.median(coarse.gap[met])
+    assert np.all(coarse.lower <= fine.upper * (1 + 1e-12))
+    assert np.all(fine.lower <= coarse.upper * (1 + 1e-12))
+    # the upper bounds of the rows where mu is the D-G bound agree to the coarse tol
+    assert np.all(np.abs(coarse.upper[met] - fine.upper[met]) <= 1e-4 * fine.upper[met])
