@@ -79,13 +79,13 @@ def _inverse_factors(XS: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _steps(
-    Li: np.ndarray, ok: np.ndarray, dX: np.ndarray, dS: np.ndarray
+    Li: np.ndarray, LiH: np.ndarray, ok: np.ndarray, dX: np.ndarray, dS: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The primal and dual step lengths (at most 1, _STEP of the way to the boundary) from the
-    inverse factors of X and S stacked (:func:`_inverse_factors`)."""
+    inverse factors of X and S stacked (:func:`_inverse_factors`) and their adjoints."""
     b = dX.shape[1]
     with np.errstate(all="ignore"):
-        C = hermitian(Li @ np.concatenate([dX, dS], axis=1) @ _adjoint(Li))
+        C = hermitian(Li @ np.concatenate([dX, dS], axis=1) @ LiH)
     C = np.where(np.isfinite(C), C, 0)
     w = np.linalg.eigvalsh(C)[..., 0]
     with np.errstate(divide="ignore"):
@@ -199,19 +199,24 @@ def _level_sdp(
     b[K] = -1.0
     kkt = np.zeros((S, K + 2, K + 2))
     kkt[:, : K + 1, K + 1] = kkt[:, K + 1, : K + 1] = trace
+    # the rows still iterating, compact (Xa, Sa, A0a, ya; updated in place, keeping the layouts
+    # that the products' rounding depends on): a row leaving writes its iterate back
     active = np.arange(S)
+    Xa, Sa, A0a, ya = X[active], Sl[active], A0[active], y[active]
+    zero, target = np.zeros(S), np.broadcast_to(b, (S, K + 1))
     for step in range(_IPM_STEPS):
-        Xa, Sa, A0a = X[active], Sl[active], A0[active]
         n = active.size
         mu = np.real(np.einsum("sbij,sbji->s", Xa, Sa)) / (2 * N)
-        go = (mu > _GAP) & (2 * N * mu > inexact * np.abs(y[active, K]))
+        go = (mu > _GAP) & (2 * N * mu > inexact * np.abs(ya[:, K]))
         if not np.all(go):
-            active, Xa, Sa, A0a, mu = active[go], Xa[go], Sa[go], A0a[go], mu[go]
+            X[active], y[active] = Xa, ya
+            active, Xa, Sa, A0a, ya, mu = active[go], Xa[go], Sa[go], A0a[go], ya[go], mu[go]
             n = active.size
             if n == 0:
                 break
         Li, ok = _inverse_factors(np.concatenate([Xa, Sa], axis=1))
-        Si = hermitian(_adjoint(Li[:, 2:]) @ Li[:, 2:])
+        LiH = _adjoint(Li)
+        Si = hermitian(LiH[:, 2:] @ Li[:, 2:])
         # H_ij = Re tr(A_i X A_j S^-1), both blocks
         P0 = A0a @ Xa[:, 0:1]
         Q0 = A0a @ Si[:, 0:1]
@@ -232,8 +237,8 @@ def _level_sdp(
         # predictor (sigma = 0)
         # (X S enters both directions' right-hand sides: formed once)
         parts = (system, A0a, E, Xa, Si, Xa @ Sa)
-        dy, dS, dX = _direction(parts, np.broadcast_to(b, (n, K + 1)), None, np.zeros(n))
-        ap, ad = _steps(Li, ok, dX, dS)
+        dy, dS, dX = _direction(parts, target[:n], None, zero[:n])
+        ap, ad = _steps(Li, LiH, ok, dX, dS)
         mu_aff = np.real(
             np.einsum(
                 "sbij,sbji->s", Xa + ap[:, None, None, None] * dX, Sa + ad[:, None, None, None] * dS
@@ -246,12 +251,15 @@ def _level_sdp(
         extra0[:, :n_d] -= np.real(np.einsum("kij,sji->sk", E, corr[:, 1] @ Si[:, 1]))
         rhs_y = b[None] - (sigma * mu)[:, None] * g + extra0
         dy, dS, dX = _direction(parts, rhs_y, corr, sigma * mu)
-        ap, ad = _steps(Li, ok, dX, dS)
-        X[active] = hermitian(Xa + ap[:, None, None, None] * dX)
-        y[active] = y[active] + ad[:, None] * dy
-        Sl[active] = slacks(y[active], A0a)
+        ap, ad = _steps(Li, LiH, ok, dX, dS)
+        Xa[...] = hermitian(Xa + ap[:, None, None, None] * dX)
+        ya[...] = ya + ad[:, None] * dy
+        Sa[...] = slacks(ya, A0a)
         if snapshots is not None and window[0] <= step < window[1]:
+            X[active] = Xa
             snapshots.append(_feasible(A0, E, X, b, kkt))
+    else:
+        X[active], y[active] = Xa, ya
     return y[:, :K], X[:, 0]
 
 
