@@ -148,7 +148,8 @@ def _direction(
     # a singular system (rounding at a degenerate point) makes no step there
     dy = np.where(np.isfinite(sol[:, :K1]), sol[:, :K1], 0.0)
     dS0 = -np.einsum("sk,skij->sij", dy, A0a)
-    dS1 = np.einsum("sk,kij->sij", dy[:, : E.shape[0]], E)
+    n_d = E.shape[0]
+    dS1 = (dy[:, :n_d] @ E.reshape(n_d, N * N)).reshape(n, N, N)
     dS = np.stack([dS0, dS1], axis=1)
     R = sigma_mu[:, None, None, None] * np.eye(N) - XS - Xa @ dS
     if corr is not None:
@@ -190,7 +191,7 @@ def _level_sdp(
     def slacks(y: np.ndarray, A0y: np.ndarray) -> np.ndarray:
         """The slacks at y of the rows whose constraint matrices are A0y."""
         S0 = -np.einsum("sk,skij->sij", y, A0y)
-        S1 = np.einsum("sk,kij->sij", y[:, :n_d], E) - floor * eye
+        S1 = (y[:, :n_d] @ E.reshape(n_d, N * N)).reshape(-1, N, N) - floor * eye
         return hermitian(np.stack([S0, S1], axis=1))
 
     Sl = slacks(y, A0)
@@ -221,8 +222,9 @@ def _level_sdp(
         P0 = A0a @ Xa[:, 0:1]
         Q0 = A0a @ Si[:, 0:1]
         # block 1 (D >= floor) has only the D parameters, A_i = -E_i
-        P1 = E[None] @ Xa[:, 1:2]
-        Q1 = E[None] @ Si[:, 1:2]
+        # (one product with the basis stacked: as many rows, and the same sums, as per E_i)
+        P1 = (E.reshape(n_d * N, N) @ Xa[:, 1]).reshape(n, n_d, N, N)
+        Q1 = (E.reshape(n_d * N, N) @ Si[:, 1]).reshape(n, n_d, N, N)
         H = np.real(
             P0.reshape(n, K + 1, N * N)
             @ np.swapaxes(Q0, 2, 3).reshape(n, K + 1, N * N).swapaxes(1, 2)
