@@ -83,16 +83,16 @@ def _steps(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The primal and dual step lengths (at most 1, _STEP of the way to the boundary) from the
     inverse factors of X and S stacked (:func:`_inverse_factors`) and their adjoints."""
-    b = dX.shape[1]
+    n, b = dX.shape[:2]
     with np.errstate(all="ignore"):
         C = hermitian(Li @ np.concatenate([dX, dS], axis=1) @ LiH)
-    C = np.where(np.isfinite(C), C, 0)
-    w = np.linalg.eigvalsh(C)[..., 0]
-    with np.errstate(divide="ignore"):
+        C = np.where(np.isfinite(C), C, 0)
+        w = np.linalg.eigvalsh(C)[..., 0]
         alpha = np.where(w < 0, -1.0 / w, np.inf)
     alpha = np.where(ok, alpha, 0.0)
-    primal, dual = np.min(alpha[:, :b], axis=1), np.min(alpha[:, b:], axis=1)
-    return np.minimum(1.0, _STEP * primal), np.minimum(1.0, _STEP * dual)
+    # primal (the blocks of X) and dual (of S)
+    step = np.minimum(1.0, _STEP * np.min(alpha.reshape(n, 2, b), axis=2))
+    return step[:, 0], step[:, 1]
 
 
 def _feasible(
