@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from flexsat.robust import block_structure, mu
-from flexsat.robust.gevp import minimise_by_dinkelbach
+from flexsat.robust.gevp import _level_sdp, minimise_by_dinkelbach
 from flexsat.robust.scalings import Scalings, hermitian
 
 _mu = importlib.import_module("flexsat.robust.mu")
@@ -72,3 +72,48 @@ def test_mu_with_full_scalings_is_no_looser_than_the_diagonal_bound() -> None:
     diagonal = mu(M, blocks, scalings="diagonal")
     assert np.all(full.upper <= diagonal.upper * (1 + 1e-6))
     assert np.all(full.lower <= full.upper)
+
+
+def test_level_sdp_of_two_complex_scalars_matches_a_scalar_search() -> None:
+    """Two complex scalars and no G: under trace D = 2, D = diag(d, 2 - d), so a level SDP is
+    min over floor <= d <= 2 - floor of lambda_max(M^H D M - D), a convex function of one
+    variable. scipy's bounded scalar search is the reference for the t reached at the SDP's x
+    (solved to a duality gap of 1e-9 |t|), on rows where the floor (the trust region) binds
+    and rows where it does not; the multiplier W is a dual point (W >= 0, trace 1)."""
+    minimize_scalar = pytest.importorskip("scipy.optimize").minimize_scalar
+    rng = np.random.default_rng(11)
+    M = _random(rng, (6, 2, 2))
+    M /= np.linalg.norm(M, 2, axis=(1, 2))[:, None, None]
+    basis = Scalings(block_structure([[1, 1], [1, 1]], (2, 2)), hermitian=True)
+    E, F = basis.dense_d(), basis.dense_g()
+    x0 = basis.d_coordinates(np.broadcast_to(np.eye(2, dtype=complex), M.shape))
+    floor = 0.7
+    x, W = _level_sdp(M, basis, E, F, x0, floor=floor, inexact=1e-9)
+    D = basis.d_matrix(x)
+    MH = np.conj(np.swapaxes(M, 1, 2))
+    t = np.linalg.eigvalsh(hermitian(MH @ D @ M - D))[:, -1]
+
+    def level(d: float, Mi: np.ndarray) -> float:
+        Dd = np.diag([d, 2.0 - d]).astype(complex)
+        return float(np.linalg.eigvalsh(hermitian(Mi.conj().T @ Dd @ Mi - Dd))[-1])
+
+    reference = np.array(
+        [
+            minimize_scalar(
+                level,
+                bounds=(floor, 2 - floor),
+                args=(Mi,),
+                method="bounded",
+                options={"xatol": 1e-12},
+            ).fun
+            for Mi in M
+        ]
+    )
+    d = np.linalg.eigvalsh(hermitian(D))
+    assert np.sum(d[:, 0] < floor * (1 + 1e-6)) >= 2  # the floor binds on some rows
+    assert np.sum(d[:, 0] > floor * 1.1) >= 2  # and not on others
+    assert np.allclose(np.real(np.trace(D, axis1=1, axis2=2)), 2.0, atol=1e-12)
+    assert np.all(d[:, 0] >= floor * (1 - 1e-8))
+    assert np.allclose(t, reference, rtol=0, atol=1e-8)
+    assert np.allclose(np.real(np.trace(W, axis1=1, axis2=2)), 1.0, atol=1e-6)
+    assert np.all(np.linalg.eigvalsh(hermitian(W))[:, 0] > -1e-9)
