@@ -407,3 +407,98 @@ def test_power_iteration_skips_the_real_candidate_only_where_it_cannot_win(monke
     assert np.sum(skipped) > 20
     # and the complex part alone (|lam| / max_k ||Qc_k|| <= ||Mcc||_F), skipped on some rows too
     assert np.sum(np.linalg.norm(M[:, 2:, 2:], axis=(1, 2)) * (1 + 1e-8) < lower) > 20
+
+
+def _plain_iteration(Mb, structure, b, iterations):
+    """The Young-Doyle iteration written plainly, every term of every block formed (the
+    formulation of ``_iterate`` before its calls were cut): the reference for its last bit."""
+    from flexsat.robust.lower import _TINY, _Slots
+    from flexsat.robust.scalings import vector_norm
+
+    S, N, _ = Mb.shape
+    slots = _Slots(structure)
+    kinds = np.array([blk.kind for blk in structure.blocks])
+    is_real, is_rep, is_full = kinds == "real", kinds == "complex", kinds == "full"
+    MbH = np.conj(np.swapaxes(Mb, -1, -2))
+    b = b / np.linalg.norm(b, axis=1, keepdims=True)
+    w = b.copy()
+    qb = np.ones((S, len(kinds)))
+    step, eps = N / 4.0, 100 * np.finfo(float).eps
+
+    def norms(v):
+        return np.sqrt(slots.sum(np.abs(v) ** 2))
+
+    def unit(v):
+        return v / np.maximum(vector_norm(v, 1, keepdims=True), _TINY)
+
+    def coefficients(na, nw, wa, q, gain, phase):
+        """One coefficient per block (full, repeated complex: complex only where there is
+        one, real) and the real blocks' formula on every block (the values carried)."""
+        on = np.where(na > eps * nw, nw / np.maximum(na, _TINY), 0)
+        if is_rep.any():
+            size = np.abs(wa)
+            on = np.where(is_rep, np.where(size > eps, phase(wa) / np.maximum(size, eps), 0), on)
+        real = np.clip(np.sign(q) * gain + step * np.real(wa), -1.0, 1.0)
+        return np.where(is_real, real, on), real
+
+    out = [np.zeros_like(b), np.zeros_like(b), np.zeros_like(b), np.zeros_like(qb)]
+    rows, Mrun, MrunH = np.arange(S), Mb, MbH
+    slot_full = is_full[slots.owner]
+    nw = norms(w)
+    for it in range(iterations):
+        b_before = b
+        a = unit((Mrun @ b[:, :, None])[:, :, 0])
+        if it == 0:
+            qb = np.real(slots.sum(np.conj(b) * a))
+        na, nb = norms(a), norms(b)
+        na_safe = na + (na <= eps * nb) * (nb + eps)
+        gain = nb / na_safe
+        on_w, qz = coefficients(na, nw, slots.sum(np.conj(w) * a), qb, gain, lambda x: x)
+        z = slots.spread(on_w) * np.where(slot_full, a, w)
+        w = unit((MrunH @ z[:, :, None])[:, :, 0])
+        nw = norms(w)
+        on_a, real = coefficients(nw, na, slots.sum(np.conj(w) * a), qz, gain, np.conj)
+        qb = real if is_real.any() else qb  # (carried only with real blocks)
+        b = slots.spread(on_a) * np.where(slot_full, w, a)
+        if it % 10 == 9:
+            moving = np.abs(b - b_before).max(axis=1) >= 1e-9
+            for full, part in zip(out, (a, b, w, qb), strict=True):
+                full[rows[~moving]] = part[~moving]
+            rows, a, b, w, qb = rows[moving], a[moving], b[moving], w[moving], qb[moving]
+            Mrun, MrunH, nw = Mrun[moving], MrunH[moving], nw[moving]
+            if rows.size == 0:
+                break
+    for full, part in zip(out, (a, b, w, qb), strict=True):
+        full[rows] = part
+    return out
+
+
+@pytest.mark.parametrize(
+    "blocks",
+    [
+        [[-1, 0], [-1, 0], [-1, 0]],
+        [[1, 1], [2, 0], [1, 1]],
+        [[3, 3], [-1, 0], [-1, 0]],
+        [[-1, 0], [1, 1], [2, 2], [-1, 0]],
+        [[-2, 0], [3, 0], [2, 3]],
+    ],
+)
+def test_power_iteration_is_the_plain_iteration_to_the_last_bit(blocks):
+    """``_iterate`` (its calls cut: constants, products and guards formed once or only where
+    they act) gives the plain formulation's vectors and real values to the last bit, on few
+    rows and many, with rows leaving at every test (some matrices nearly rank one converge
+    within 10 steps) and rows running all the steps."""
+    from flexsat.robust import lower as L
+
+    structure = block_structure(blocks)
+    N = structure.size
+    rng = np.random.default_rng(len(blocks) + N)
+    for S in (1, 3, 40):
+        M = rng.normal(size=(S, N, N)) + 1j * rng.normal(size=(S, N, N))
+        u = rng.normal(size=(S, N, 1)) + 1j * rng.normal(size=(S, N, 1))
+        M[::3] = u[::3] @ np.conj(np.swapaxes(u[::3], 1, 2)) + 1e-3 * M[::3]
+        b0 = rng.normal(size=(S, N)) + 1j * rng.normal(size=(S, N))
+        fast = L._iterate(M, structure, b0, 80)
+        plain = _plain_iteration(M, structure, b0, 80)
+        for x, y in zip(fast, plain, strict=True):
+            assert np.array_equal(x, y)

@@ -40,6 +40,9 @@ _SPIKE_ROOM = 1e-8
 # and in the power iteration's tests that the real or the complex part alone cannot beat the
 # best closing
 _ALONE_ROOM = 1e-8
+# M v for stacks (S, n, n) and (S, n): np.matvec (numpy >= 2.2; the same products to the last
+# bit as the matmul, without its reshapes), else the matmul
+_matvec = getattr(np, "matvec", None) or (lambda M, v: (M @ v[:, :, None])[:, :, 0])
 
 
 class _Slots:
@@ -134,88 +137,13 @@ def _power_iteration(
     slots = _Slots(structure)
     kinds = np.array([b.kind for b in structure.blocks])
     is_real = kinds == "real"
-    is_rep = kinds == "complex"
-    is_full = kinds == "full"
     slot_real = is_real[slots.owner]
-    MbH = np.conj(np.swapaxes(Mb, -1, -2))
-    b = b / np.linalg.norm(b, axis=1, keepdims=True)
-    w = b.copy()
-    a = np.zeros_like(b)
-    qb = np.ones((S, len(kinds)))
-    step = N / 4.0
+    a, b, w, qb = _iterate(Mb, structure, b, iterations)
     eps = 100 * np.finfo(float).eps
 
     def norms(v: np.ndarray) -> np.ndarray:
         return np.sqrt(slots.sum(np.abs(v) ** 2))
 
-    def unit(v: np.ndarray) -> np.ndarray:
-        return v / np.maximum(vector_norm(v, 1, keepdims=True), _TINY)
-
-    a_out, b_out, w_out = (np.zeros_like(b) for _ in range(3))
-    qb_out = np.zeros_like(qb)
-    rows, Mrun, MrunH = np.arange(S), Mb, MbH
-    # the kinds present: the terms of the others are zero and not formed (each is several
-    # small numpy calls per iteration, the iteration's cost on the few rows of a late call)
-    has_real, has_rep, has_full = bool(is_real.any()), bool(is_rep.any()), bool(is_full.any())
-    # z and b are block by block a multiple of w and a (repeated and real blocks) or of a and w
-    # (full blocks): one coefficient per block and one product (the other vector's terms are
-    # zero), the same to the last bit as the sum of both terms
-    slot_full = is_full[slots.owner]
-    all_real = bool(is_real.all())
-    nw = norms(w)
-    for it in range(iterations):
-        b_before = b
-        a = unit((Mrun @ b[:, :, None])[:, :, 0])
-        if it == 0:
-            qb = np.real(slots.sum(np.conj(b) * a))
-        # (nw: w's, from the iteration before)
-        na, nb = norms(a), norms(b)
-        wa = slots.sum(np.conj(w) * a)
-        on_w = 0.0
-        if has_full:
-            # (on a, the full blocks' only; the others' are replaced below)
-            on_w = np.where(na > eps * nw, nw / np.maximum(na, _TINY), 0)
-        if has_rep:
-            size = np.abs(wa)
-            on_w = np.where(is_rep, np.where(size > eps, wa / np.maximum(size, eps), 0), on_w)
-        if has_real:
-            na_safe = na + (na <= eps * nb) * (nb + eps)
-            # (sign * (nb / na_safe) is (sign * nb) / na_safe exactly: sign is -1, 0 or 1)
-            gain = nb / na_safe
-            qz = np.sign(qb) * gain + step * np.real(wa)
-            # (x / max(|x|, 1) is x clipped to [-1, 1] exactly)
-            qz = np.minimum(np.maximum(qz, -1.0), 1.0)
-            on_w = qz if all_real else np.where(is_real, qz, on_w)
-        z = slots.spread(on_w) * (np.where(slot_full, a, w) if has_full else w)
-        w = unit((MrunH @ z[:, :, None])[:, :, 0])
-        nw = norms(w)
-        wa = slots.sum(np.conj(w) * a)
-        on_a = 0.0
-        if has_full:
-            on_a = np.where(nw > eps * na, na / np.maximum(nw, _TINY), 0)
-        if has_rep:
-            size = np.abs(wa)
-            on_a = np.where(
-                is_rep, np.where(size > eps, np.conj(wa) / np.maximum(size, eps), 0), on_a
-            )
-        if has_real:
-            qb = np.sign(qz) * gain + step * np.real(wa)
-            qb = np.minimum(np.maximum(qb, -1.0), 1.0)
-            on_a = qb if all_real else np.where(is_real, qb, on_a)
-        b = slots.spread(on_a) * (np.where(slot_full, w, a) if has_full else a)
-        if it % 10 == 9:
-            # converged rows leave the iteration; the rest is compressed
-            moving = np.abs(b - b_before).max(axis=1) >= 1e-9
-            still = ~moving
-            for full, part in ((a_out, a), (b_out, b), (w_out, w), (qb_out, qb)):
-                full[rows[still]] = part[still]
-            rows, a, b, w, qb = rows[moving], a[moving], b[moving], w[moving], qb[moving]
-            Mrun, MrunH, nw = Mrun[moving], MrunH[moving], nw[moving]
-            if rows.size == 0:
-                break
-    for full, part in ((a_out, a), (b_out, b), (w_out, w), (qb_out, qb)):
-        full[rows] = part
-    a, b, w, qb = a_out, b_out, w_out, qb_out
     # The unit perturbation Q of the iteration: b = Q a block by block.
     Q = np.zeros((S, N, N), complex)
     na = norms(a)
@@ -242,6 +170,113 @@ def _power_iteration(
     beta = np.linalg.norm(np.einsum("sij,sj->si", Mb, b), axis=1)
     real_owner = np.cumsum(is_real)[slots.owner[slot_real]] - 1
     return (*_close_mixed(Mb, Q, structure, slot_real, real_owner, beta), d_fixed)
+
+
+def _iterate(
+    Mb: np.ndarray, structure: BlockStructure, b: np.ndarray, iterations: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The iteration's vectors a, b, w (S, N) and real-block values qb (S, m) after
+    ``iterations`` steps from b, each row leaving once its b moves by less than 1e-9 (tested
+    every 10 steps)."""
+    S, N, _ = Mb.shape
+    slots = _Slots(structure)
+    kinds = np.array([b.kind for b in structure.blocks])
+    is_real = kinds == "real"
+    is_rep = kinds == "complex"
+    is_full = kinds == "full"
+    MbH = np.conj(np.swapaxes(Mb, -1, -2))
+    b = b / np.linalg.norm(b, axis=1, keepdims=True)
+    w = b.copy()
+    qb = np.ones((S, len(kinds)))
+    step = N / 4.0
+    eps = 100 * np.finfo(float).eps
+    a_out, b_out, w_out = (np.zeros_like(b) for _ in range(3))
+    qb_out = np.zeros_like(qb)
+    rows, Mrun, MrunH = np.arange(S), Mb, MbH
+    # the kinds present: the terms of the others are zero and not formed (each is several
+    # small numpy calls per iteration, the iteration's cost on the few rows of a late call)
+    has_real, has_rep, has_full = bool(is_real.any()), bool(is_rep.any()), bool(is_full.any())
+    # z and b are block by block a multiple of w and a (repeated and real blocks) or of a and w
+    # (full blocks): one coefficient per block and one product (the other vector's terms are
+    # zero), the same to the last bit as the sum of both terms
+    slot_full = is_full[slots.owner]
+    all_real = bool(is_real.all())
+    # The loop does the same operations on the same operands as written plainly (unit(v) =
+    # v / max(||v||, tiny), per-block sums by the membership product), to the last bit, in
+    # fewer or cheaper numpy calls (on the few rows of a late call each costs its overhead,
+    # not its arithmetic): constants as 0-d arrays (a Python float is converted per call),
+    # _matvec, ``dot`` for the membership products (half matmul's overhead), the membership
+    # as complex for the complex sums (numpy's cast per call, C-contiguous as the cast's: in
+    # the transposed layout a single row's sums round differently), conj(w) once for the two sums
+    # that use it, the spread to slots by ``take`` (a third of fancy indexing's overhead),
+    # the guard of na_safe formed only where it acts (na + 0.0 is na), where(c, x, 0) as x * c
+    # (x finite: x * 1.0 is x). (The rows that leave are still taken by boolean indexing,
+    # which keeps MrunH's transposed layout: ``take`` copies it C-contiguous, and the products
+    # with it would round differently.)
+    mt, owner = slots.membership_t, slots.owner
+    mtc = mt.astype(complex, order="C")
+    eps0, tiny0, step0 = np.array(eps), np.array(_TINY), np.array(step)
+    lo, hi = np.array(-1.0), np.array(1.0)
+    nw = np.sqrt(np.square(np.abs(w)).dot(mt))
+    cw = np.conj(w)
+    for it in range(iterations):
+        b_before = b
+        v = _matvec(Mrun, b)
+        a = v / np.maximum(
+            np.sqrt(np.add.reduce((v.conj() * v).real, axis=1, keepdims=True)), tiny0
+        )
+        if it == 0:
+            qb = ((np.conj(b) * a).dot(mtc)).real
+        # (nw: w's, from the iteration before)
+        na = np.sqrt(np.square(np.abs(a)).dot(mt))
+        nb = np.sqrt(np.square(np.abs(b)).dot(mt))
+        wa = (cw * a).dot(mtc)
+        on_w = 0.0
+        if has_full:
+            # (on a, the full blocks' only; the others' are replaced below)
+            on_w = nw / np.maximum(na, tiny0) * (na > eps0 * nw)
+        if has_rep:
+            size = np.abs(wa)
+            on_w = np.where(is_rep, wa / np.maximum(size, eps0) * (size > eps0), on_w)
+        if has_real:
+            small = na <= eps0 * nb
+            na_safe = na + small * (nb + eps0) if small.any() else na
+            # (sign * (nb / na_safe) is (sign * nb) / na_safe exactly: sign is -1, 0 or 1)
+            gain = nb / na_safe
+            # (x / max(|x|, 1) is x clipped to [-1, 1] exactly)
+            qz = np.minimum(np.maximum(np.sign(qb) * gain + step0 * wa.real, lo), hi)
+            on_w = qz if all_real else np.where(is_real, qz, on_w)
+        z = on_w.take(owner, axis=1) * (np.where(slot_full, a, w) if has_full else w)
+        v = _matvec(MrunH, z)
+        w = v / np.maximum(
+            np.sqrt(np.add.reduce((v.conj() * v).real, axis=1, keepdims=True)), tiny0
+        )
+        nw = np.sqrt(np.square(np.abs(w)).dot(mt))
+        cw = np.conj(w)
+        wa = (cw * a).dot(mtc)
+        on_a = 0.0
+        if has_full:
+            on_a = na / np.maximum(nw, tiny0) * (nw > eps0 * na)
+        if has_rep:
+            size = np.abs(wa)
+            on_a = np.where(is_rep, np.conj(wa) / np.maximum(size, eps0) * (size > eps0), on_a)
+        if has_real:
+            qb = np.minimum(np.maximum(np.sign(qz) * gain + step0 * wa.real, lo), hi)
+            on_a = qb if all_real else np.where(is_real, qb, on_a)
+        b = on_a.take(owner, axis=1) * (np.where(slot_full, w, a) if has_full else a)
+        if it % 10 == 9:
+            # converged rows leave the iteration; the rest is compressed
+            moving = np.abs(b - b_before).max(axis=1) >= 1e-9
+            still = ~moving
+            for full, part in ((a_out, a), (b_out, b), (w_out, w), (qb_out, qb)):
+                full[rows[still]] = part[still]
+            rows, a, b, w, qb = rows[moving], a[moving], b[moving], w[moving], qb[moving]
+            Mrun, MrunH, nw, cw = Mrun[moving], MrunH[moving], nw[moving], cw[moving]
+            if rows.size == 0:
+                break
+    for full, part in ((a_out, a), (b_out, b), (w_out, w), (qb_out, qb)):
+        full[rows] = part
+    return a_out, b_out, w_out, qb_out
 
 
 def _close_complex(
