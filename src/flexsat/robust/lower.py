@@ -353,13 +353,18 @@ def _close_mixed(
                 if rows.size == 0:
                     continue
                 Dr = 0 * Mrr[rows]
+                # Dr = 0: F = I (invertible) and the loop Mcc + 0, not formed (the same values;
+                # at most a -0 entry of Mcc becomes +0)
+                P = rows.size
+                invertible = np.ones(P, dtype=bool)
+                loop = Mcc[rows] + 0.0
             else:
                 Dr = Q[:, r[:, None], r[None, :]] / safe_beta[:, None, None]
-            P = Dr.shape[0]
-            F = np.eye(r.size) - Mrr[rows] @ Dr
-            invertible = np.linalg.svd(F, compute_uv=False)[:, -1] > 1e-10
-            F = np.where(invertible[:, None, None], F, np.eye(r.size))
-            loop = Mcc[rows] + Mcr[rows] @ Dr @ np.linalg.solve(F, Mrc[rows])
+                P = Dr.shape[0]
+                F = np.eye(r.size) - Mrr @ Dr
+                invertible = np.linalg.svd(F, compute_uv=False)[:, -1] > 1e-10
+                F = np.where(invertible[:, None, None], F, np.eye(r.size))
+                loop = Mcc + Mcr @ Dr @ np.linalg.solve(F, Mrc)
             ev = np.linalg.eigvals(Qc[rows] @ loop)
             lam = ev[np.arange(P), np.abs(ev).argmax(axis=1)]
             ok = invertible & (np.abs(lam) > 1e-14)
