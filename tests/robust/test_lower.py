@@ -498,7 +498,7 @@ def test_power_iteration_is_the_plain_iteration_to_the_last_bit(blocks):
         u = rng.normal(size=(S, N, 1)) + 1j * rng.normal(size=(S, N, 1))
         M[::3] = u[::3] @ np.conj(np.swapaxes(u[::3], 1, 2)) + 1e-3 * M[::3]
         b0 = rng.normal(size=(S, N)) + 1j * rng.normal(size=(S, N))
-        fast = L._iterate(M, structure, b0, 80)
+        fast = L._iterate(M, structure, L._Slots(structure), b0, 80)
         plain = _plain_iteration(M, structure, b0, 80)
         for x, y in zip(fast, plain, strict=True):
             assert np.array_equal(x, y)

@@ -138,7 +138,7 @@ def _power_iteration(
     kinds = np.array([b.kind for b in structure.blocks])
     is_real = kinds == "real"
     slot_real = is_real[slots.owner]
-    a, b, w, qb = _iterate(Mb, structure, b, iterations)
+    a, b, w, qb = _iterate(Mb, structure, slots, b, iterations)
     eps = 100 * np.finfo(float).eps
 
     def norms(v: np.ndarray) -> np.ndarray:
@@ -173,13 +173,12 @@ def _power_iteration(
 
 
 def _iterate(
-    Mb: np.ndarray, structure: BlockStructure, b: np.ndarray, iterations: int
+    Mb: np.ndarray, structure: BlockStructure, slots: _Slots, b: np.ndarray, iterations: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The iteration's vectors a, b, w (S, N) and real-block values qb (S, m) after
     ``iterations`` steps from b, each row leaving once its b moves by less than 1e-9 (tested
-    every 10 steps)."""
+    every 10 steps); ``slots``: the structure's (:class:`_Slots`, its caller's)."""
     S, N, _ = Mb.shape
-    slots = _Slots(structure)
     kinds = np.array([b.kind for b in structure.blocks])
     is_real = kinds == "real"
     is_rep = kinds == "complex"

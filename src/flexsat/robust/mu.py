@@ -66,6 +66,7 @@ from flexsat.robust.gevp import final_level, minimise_by_dinkelbach
 from flexsat.robust.kinks import cluster_multiplier, minimise_cluster, pair_proved, proved
 from flexsat.robust.lower import ascend, lower_bound
 from flexsat.robust.newton import (
+    _EXTENSIONS,
     Eigen,
     Frame,
     balanced,
@@ -766,7 +767,7 @@ def _bounds(
     # (the coarse solve without step extensions only where the diagonal layout is the final
     # one: the full Hermitian layout's stages are sensitive to their start, and the repeated
     # class stack's bounds moved by -1.8e-3 to +7.5e-3 with them)
-    extensions = _COARSE_EXTENSIONS if basis.diagonal else None
+    extensions = _COARSE_EXTENSIONS if basis.diagonal else _EXTENSIONS
     frame = _warm_start(Ms, first, osborne, _decrement(tol), min(steps, _COARSE_STEPS), extensions)
     # (the first stage takes every row: the bound there is set by it)
     bound = np.full(S, np.inf)
@@ -1346,11 +1347,11 @@ def _warm_start(
     osborne: Frame,
     tol: float,
     steps: int,
-    extensions: int | None = None,
+    extensions: int = _EXTENSIONS,
 ) -> Frame:
     """Start for Newton's method: Osborne balancing, or for a long stack the solution on every
     ``_COARSE``-th matrix interpolated along it (``extensions``: the coarse solve's step
-    extensions, :func:`flexsat.robust.newton.minimise_bound`'s; None: its default).
+    extensions, :func:`flexsat.robust.newton.minimise_bound`'s).
 
     A stack is usually a frequency response, whose optimal scalings vary smoothly from one
     matrix to the next: solving a coarse subset from the balancing start and interpolating the
@@ -1362,8 +1363,9 @@ def _warm_start(
     if S < 4 * _COARSE:
         return osborne
     coarse = np.unique(np.r_[np.arange(0, S, _COARSE), S - 1])
-    more = {} if extensions is None else {"extensions": extensions}
-    first = minimise_bound(M[coarse], basis, osborne.take(coarse), tol, steps, _KINK, **more)
+    first = minimise_bound(
+        M[coarse], basis, osborne.take(coarse), tol, steps, _KINK, extensions=extensions
+    )
     D, G = _normalised(*first.frame.matrices())
     where = np.arange(S)
     if basis.diagonal:
