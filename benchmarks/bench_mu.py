@@ -6,7 +6,7 @@ M(j omega) is analysed with the structure [3 x 3 full complex, real scalar, real
 competitor is a Python loop of ``slycot.ab13md`` calls (always cold: a warm start can hang with
 real blocks), in the same process; times are medians of ``--repeats`` runs.
 
-    python benchmarks/bench_mu.py [--repeats N] [--json] [--classes [--cases K]]
+    python benchmarks/bench_mu.py [--repeats N] [--json] [--classes [--cases K] [--seeds S,..]]
 
 Prints a table; ``--json`` prints one line {"flexsat_s", "ab13md_s",
 "max_rel_upper_above_ab13md", "median_gap"}. Target: >= 10x faster, upper bounds no more than
@@ -17,7 +17,10 @@ scalars, full blocks, mixed), ``--cases`` random cases (default 500) against AB1
 1,000-frequency stack of a lightly damped system timed against the AB13MD loop: the JSON gains
 {"classes": {NAME: {"cases", "max_rel_above_ab13md", "bad_results", "zero_upper",
 "ab13md_not_certified", "flexsat_s", "ab13md_s", "stack_flexsat_s", "stack_ab13md_s",
-"stack_speedup", "stack_max_rel_above_ab13md"}}}.
+"stack_speedup", "stack_max_rel_above_ab13md"}}}. ``--seeds`` (default 0, what CI's sample
+and the recorded figures use) runs ``--cases`` for each seed of the generator: fresh seeds
+are what shows a bound tuned to seed 0's cases (the JSON then gains "seeds" and, per class,
+"max_rel_above_ab13md_by_seed").
 """
 
 from __future__ import annotations
@@ -68,11 +71,24 @@ def _max_rel_above(upper: np.ndarray, reference: np.ndarray) -> float:
     return float(np.max((upper[positive] - reference[positive]) / reference[positive]))
 
 
-def classes_report(cases: int) -> dict:
-    """Per class: random cases against AB13MD, and the timed 1,000-frequency stack."""
+def classes_report(cases: int, seeds: tuple[int, ...] = (0,)) -> dict:
+    """Per class: random cases against AB13MD (``cases`` per seed of the generator), and the
+    timed 1,000-frequency stack."""
     out = {}
     for cls in mu_classes.CLASSES:
-        c = mu_classes.compare(cls, cases, seed=0)
+        runs = {seed: mu_classes.compare(cls, cases, seed=seed) for seed in seeds}
+        c = mu_classes.Comparison(
+            *(
+                np.concatenate([getattr(r, name) for r in runs.values()])
+                for name in ("upper", "lower", "reference", "reference_certified", "bad", "zero")
+            ),
+            *(
+                [x for r in runs.values() for x in getattr(r, name)]
+                for name in ("blocks", "kinds", "matrices")
+            ),
+            sum(r.flexsat_s for r in runs.values()),
+            sum(r.ab13md_s for r in runs.values()),
+        )
         blocks, stack = mu_classes.class_stack(cls)
         t0 = time.process_time()
         bounds = mu(stack, blocks)
@@ -91,6 +107,10 @@ def classes_report(cases: int) -> dict:
             "stack_speedup": stack_ab13md / stack_flexsat,
             "stack_max_rel_above_ab13md": _max_rel_above(bounds.upper, reference),
         }
+        if len(seeds) > 1:
+            out[cls]["max_rel_above_ab13md_by_seed"] = {
+                str(seed): float(np.max(r.rel_above)) for seed, r in runs.items()
+            }
     return out
 
 
@@ -100,7 +120,16 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--classes", action="store_true")
     parser.add_argument("--cases", type=int, default=500)
+    parser.add_argument(
+        "--seeds",
+        default="0",
+        help="comma-separated seeds of the class generator (--cases each; default 0)",
+    )
     args = parser.parse_args()
+    try:
+        seeds = tuple(int(x) for x in args.seeds.split(","))
+    except ValueError:
+        parser.error(f"--seeds {args.seeds!r}: must be comma-separated integers")
 
     omega = np.logspace(np.log10(0.1), np.log10(100.0), 1000)
     M = frequency_response(flexible_system(), omega)
@@ -120,7 +149,8 @@ def main() -> None:
         "median_gap": float(np.median(bounds.gap)),
     }
     if args.classes:
-        result["classes"] = classes_report(args.cases)
+        result["classes"] = classes_report(args.cases, seeds)
+        result["seeds"] = list(seeds)
     if args.json:
         print(json.dumps(result))
         return

@@ -291,6 +291,38 @@ def test_full_hermitian_scalings_are_never_looser_than_diagonal_ones():
         assert top <= 1e-9 * np.linalg.norm(bounds.D, 2)
 
 
+def test_the_full_solve_never_ends_above_the_diagonal_one_on_a_scaled_repeated_scalar():
+    """A repeated real scalar of 3 beside a repeated complex one of 3, M with entries from
+    1e-7 to 6e3 (issue 11: benchmarks/mu_classes.py, repeated class, seed 12, case 366, stored):
+    every stage of the full Hermitian solve stalled near 18.7, while the diagonal solve reaches
+    AB13MD's bound, 0.987 (the split structure's: its scalings are among the diagonal ones).
+    The full scalings contain the diagonal ones, so the full bound must not end above the
+    diagonal one (to tol), nor above AB13MD's by more than the issue's 0.1 %; both certified
+    by their own D, G."""
+    pytest.importorskip("slycot")
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    sys.path.insert(0, str(root / "benchmarks"))
+    import mu_classes
+
+    M = np.load(root / "tests" / "data" / "mu" / "repeated_scaled_seed12_case366.npy")
+    blocks = [[-3, 0], [3, 0]]
+    reference, certified = mu_classes.ab13md_bound(M, blocks)
+    assert certified
+    full = mu(M, blocks)
+    diagonal = mu(M, blocks, scalings="diagonal")
+    assert float(full.upper) <= float(diagonal.upper) * (1 + 1e-4)
+    assert float(full.upper) <= reference * (1 + 1e-3)
+    for bounds in (full, diagonal):
+        assert 0 <= float(bounds.lower) <= float(bounds.upper)
+        beta = float(bounds.upper) * (1 + 1e-7)
+        F = M.conj().T @ bounds.D @ M + 1j * (bounds.G @ M - M.conj().T @ bounds.G)
+        assert _hermitian_max_eig(F - beta**2 * bounds.D) <= 1e-9 * np.linalg.norm(F, 2)
+        assert np.linalg.eigvalsh(bounds.D)[0] > 0
+
+
 def test_tol_is_the_accuracy_of_both_bounds():
     """``tol`` governs the lower bound too (issue 11): no stage refines a matrix past it, and a
     smaller tol refines both bounds. On every 10th matrix of the mixed class stack, the

@@ -168,8 +168,9 @@ def test_mu_takes_the_exact_path_and_returns_a_perturbation():
 def test_a_drive_angle_beside_a_hub_inertia():
     """The user's loop (benchmarks/configs/drive_angle.toml) at 26.47 rad/s: the D-G bound
     (full Hermitian scalings) is 0.89, but no real perturbation with both parameters below
-    25 closes the loop (the square proved free of zeros; on a grid of it I - M Delta is
-    nowhere within 1e-7 of singular)."""
+    340 closes the loop (the square proved free of zeros, mu <= 2.9e-3; on a grid of it
+    I - M Delta is nowhere singular: its smallest singular value relative to ||M||_2
+    ||Delta|| stays above the 1e-8 at which a zero is verified, 7e-8 at the least)."""
     M = np.load(DRIVE_ANGLE)
     bounds = mu(M, [[-2, 0], [-8, 0]])
     dg = mu(M, [[-2, 0], [-8, 0]], eigenvalues=False)
@@ -183,7 +184,49 @@ def test_a_drive_angle_beside_a_hub_inertia():
     sv = np.linalg.svd(np.eye(10) - M * d[..., None, :], compute_uv=False)
     # (the distance to singularity, relative as in the verification of a zero: 1e-8 there)
     size = np.linalg.norm(M, 2) * np.maximum(np.abs(X), np.abs(Y))
-    assert np.min(sv[..., -1] / np.maximum(size, 1e-300)) > 1e-7
+    assert np.min(sv[..., -1] / np.maximum(size, 1e-300)) > 1e-8
+
+
+SCALED_PAIRS = Path(__file__).parents[1] / "data" / "mu" / "real_pairs_scaled.npz"
+
+
+SCALED_CASES = [
+    "seed13_case238",
+    "seed14_case142",
+    "seed18_case86",
+    "seed22_case286",
+    "seed24_case398",
+]
+
+
+@pytest.mark.parametrize("case", SCALED_CASES)
+def test_badly_scaled_pairs_are_bounded_as_tightly_as_ab13md(case):
+    """Two repeated real scalars, M scaled by rows and columns from 1e-3 to 1e3 (issue 11:
+    benchmarks/mu_classes.py, repeated class, the seed and case named, stored). mu's exact path
+    marked them exact with bounds 1.6 to 19 times AB13MD's: where no zero was found, the square
+    proved free stopped at FAR ||M||_F (mu <= ||M||_F / 1024, far above these loops' gains:
+    ||M||_F is set by entries the loops do not see), and where one was found, the square below
+    it proved only by halves (a 2x gap, seed 18), with the D-G solve skipped on both. The
+    bound must be within AB13MD's 0.1 % (its certificate checked), lower <= upper, and a
+    lower bound's perturbation must make I - M Delta singular."""
+    pytest.importorskip("slycot")
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import mu_classes
+
+    stored = np.load(SCALED_PAIRS)
+    M, blocks = stored[case], stored[case + "_blocks"].tolist()
+    reference, certified = mu_classes.ab13md_bound(M, blocks)
+    assert certified
+    bounds = mu(M, blocks)
+    upper, lower = float(bounds.upper), float(bounds.lower)
+    assert 0 <= lower <= upper <= reference * (1 + 1e-3)
+    if lower > 0:
+        P = bounds.perturbation
+        assert np.linalg.norm(P, 2) == pytest.approx(1.0 / lower, rel=1e-9)
+        sv = np.linalg.svd(np.eye(M.shape[0]) - M @ P, compute_uv=False)
+        assert sv[-1] <= 1e-8 * np.linalg.norm(M, 2) * np.linalg.norm(P, 2)
 
 
 def test_a_stack_of_mixed_degrees_gives_each_matrix_its_own_result():

@@ -36,7 +36,11 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
 2. The method of centres (:mod:`flexsat.robust.centres`) for the entries left without either,
    started from Newton's best point and, where that leaves a gap to the lower bound, from the
    Osborne balancing. The lower bounds of those entries are computed first, so that the
-   centres stop where they meet them and drop a point whose bound falls below them.
+   centres stop where they meet them and drop a point whose bound falls below them. With
+   full Hermitian scalings (small structures, as for Dinkelbach's method), where neither the
+   full solve nor its diagonal layout is proved optimal and a gap is left, the whole diagonal
+   solve joins the candidates too: the full scalings contain the diagonal ones, so the full
+   bound does not end above it.
 3. The bound returned is the smallest of the candidates (sigma_max(M) with D = I, Osborne
    balancing, Newton's method, Dinkelbach's method, the method of centres), each re-checked
    against its own D and G from scratch: the largest eigenvalue of the balanced pencil plus a
@@ -330,7 +334,11 @@ def mu(
     derivatives for a real M) and the corners, and proves the upper bound the same way, with
     Bernstein coefficients on the boxes in place of the vertices. There the D-G bound can be
     far above mu: on a solar-array drive angle repeated 8 times beside a hub inertia repeated
-    twice, 0.99 where mu is 1.05e-3 (times ||M||_F).
+    twice, 0.99 where mu <= 7e-5 ||M||_F is proved. The D-G bound is computed too, and the
+    smaller one kept, wherever mu is not proved: where a zero was found but the square below
+    it is proved free only by halves (a 2x gap), and where none was found and the largest
+    square proved free is narrower than 256 / ||M||_F; only where mu <= ||M||_F / 256 is
+    proved and no zero found is the D-G solve (seconds for a large repeated scalar) skipped.
 
     Whatever the structure, a matrix whose zero pattern makes M Delta nilpotent for every
     Delta of the structure (the directed graph of the entries of M Delta that can be nonzero
@@ -437,16 +445,19 @@ def mu(
         # each block's parameter on its slots of the diagonal
         delta[rows[:, None], np.arange(N), np.arange(N)] = np.repeat(found, sizes, axis=1)
         # the D-G solver too where mu is only bounded (two parameters: a square proved free of
-        # zeros, no zero found; ``up`` is inf elsewhere), the smaller upper bound kept; not
-        # where mu is proved at the looser margin (a double-root candidate: the gap is
-        # _REAL_LOOSE tol, and a D-G bound, never below mu, could lower it by no more), nor
-        # where no zero lies within 256 ||M||_F: mu <= ||M||_F / 256 is proved, and the D-G
-        # solve (seconds for a large repeated scalar) would only refine a negligible bound
-        negligible = ~settled & (up <= 1.0 / _PAIR_NEGLIGIBLE)
-        exact[rows[negligible]] = True
-        loose = rows[~settled & np.isfinite(up) & ~negligible]
+        # zeros; ``up`` is inf elsewhere), the smaller upper bound kept; not where mu is proved
+        # at the looser margin (a double-root candidate: the gap is _REAL_LOOSE tol, and a D-G
+        # bound, never below mu, could lower it by no more), nor where no zero was found and
+        # none lies within 256 ||M||_F (the largest square proved free, up to realpair.FAR
+        # times ||M||_F): mu <= ||M||_F / 256 is proved, and the D-G solve (seconds for a large
+        # repeated scalar) would only refine a negligible bound. Where a zero was found the
+        # solve runs: the square below it may be proved only by halves (a 2x gap)
+        wide = ~settled & (low == 0) & (up <= 1.0 / _PAIR_NEGLIGIBLE)
+        exact[rows[wide]] = True
+        settled |= wide
+        loose = rows[~settled & np.isfinite(up)]
         loose_upper = upper[loose]
-        rows = rows[~settled & ~negligible]
+        rows = rows[~settled]
     else:
         rows = np.flatnonzero(live)
         loose, loose_upper = np.zeros(0, dtype=int), np.zeros(0)
@@ -948,6 +959,7 @@ def _bounds(
         solve(layout, np.arange(S), frame.copy())
         if layout is first and not basis.diagonal:
             diagonal_frame, diagonal_bound = frame.copy(), bound.copy()
+            diagonal_trusted = trusted.copy()
         if basis.diagonal and S >= 4 * _COARSE:
             # the rows that a start interpolated along the stack left unsettled, again from
             # their own balancing (a matrix's bounds should not depend on its neighbours; with
@@ -1031,6 +1043,30 @@ def _bounds(
                 meet = functools.partial(_rows_of, lower_of, rows)
                 found, found_bound, _, _ = _cluster_stage(Ms[rows], first, at, tol, steps, meet)
                 add_candidate(rows, *_normalised(*found.matrices()), found_bound)
+    if dinkelbach and not basis.diagonal:
+        # the diagonal scalings are among the full ones, so the full bound should never end
+        # above the diagonal solve's: where no certificate proves the full solve optimal, nor
+        # the diagonal layout before it optimal among diagonal scalings, and a gap is left,
+        # the whole diagonal solve (its Dinkelbach rounds and centres, which the full solve's
+        # diagonal layout leaves out) joins the candidates. (A repeated real and a repeated
+        # complex scalar of 3, entries from 1e-7 to 6e3, issue 11's mu_classes seed 12 case
+        # 366: every full-layout stage stalled near 18.7, the diagonal layout at 38.7, where
+        # the diagonal solve reaches AB13MD's 0.987.) Only where Dinkelbach's Newton systems
+        # are small, as for the method itself: on a drive angle repeated 8 times the full
+        # solve's rows are seldom proved, and the second solve doubled the CPU time of its
+        # robustness study (no bound moved).
+        claimed = np.sqrt(np.maximum(np.min([c for _, _, c in candidates], axis=0), 0.0))
+        with np.errstate(invalid="ignore"):
+            wide = ~(claimed - lower <= tol * claimed)
+        left = np.flatnonzero(wide & ~trusted & ~stopped & ~diagonal_trusted)
+        if left.size:
+            (up_d, low_d, delta_d, D_d, G_d), stopped_d = _bounds(
+                Ms[left], first, tol, max_iterations, None if limit is None else limit[left]
+            )
+            add_candidate(left, D_d, G_d, up_d**2)
+            gain = low_d > lower[left]
+            lower[left[gain]], delta[left[gain]] = low_d[gain], delta_d[gain]
+            stopped[left[stopped_d]] = True
     upper, D, G = _best_certified(Ms, candidates)
     # where a gap beyond tol is left with real blocks: descent over the perturbation's real
     # parameters (where it has not run from the same bound); and on the stopped rows where the

@@ -32,9 +32,12 @@ coefficients there (the polynomial in the box's coordinates written in the Berns
 degrees r1, r2): when 0 is outside their convex hull, each widened by a rounding allowance, f has
 no zero in the box. The square [-rho, rho]^2 with rho = r (1 - margin), r the smallest candidate,
 is covered by boxes bisected until each one is proved free of zeros: then mu <= 1 / rho. With
-no candidate, mu = 0 is proved the same way on the four charts of R^2 (x or 1 / x, y or 1 / y).
-Where the candidates missed a smaller zero, or a box cannot be proved within the depth and box
-budget, the matrix is left unsettled (``mu`` gives it to the D-G solver).
+no candidate, mu = 0 is proved the same way on the four charts of R^2 (x or 1 / x, y or 1 / y),
+or, where that fails, mu <= 1 / rho for the largest square proved free: up to FAR (the
+matrices' unit Frobenius norm), then wider ones up to 2^40 (a badly scaled M, whose loops'
+gains are far below ||M||_F). Where the candidates missed a smaller zero, or a box cannot be
+proved within the depth and box budget, the matrix is left unsettled (``mu`` gives it to the
+D-G solver, and keeps the smaller bound).
 """
 
 from __future__ import annotations
@@ -86,6 +89,13 @@ FAR = 1024.0
 NEGLIGIBLE = 256.0
 # bisection steps on log2 rho for the largest square free of zeros
 _BISECTIONS = 6
+# where the square of FAR is proved free: wider ones, up to _WIDEST (a badly scaled M, its
+# loops' gains far below ||M||_F), by _WIDER bisection steps on log2 rho to within _WIDER_STEP
+_WIDEST = 2.0**40
+_WIDER = 5
+_WIDER_STEP = 1.0
+# (each within fewer boxes: a wider square that fails costs its whole budget)
+_WIDER_BOXES = 256
 # matrices per chunk of the principal-minor sums (memory)
 _CHUNK = 64
 
@@ -182,20 +192,44 @@ def real_pair_mu(
         keep = rho >= 1.0
         rows, rho = rows[keep], rho[keep]
     rows = np.flatnonzero(~settled & ~found)
-    low, high = np.zeros(rows.size), np.full(rows.size, np.log2(FAR))
-    trial = high.copy()
-    for _ in range(_BISECTIONS + 1):
-        if rows.size == 0:
-            break
-        done = no_zero_in_square(coef[rows], mag[rows], 2.0**trial)
-        upper[rows[done]] = np.minimum(upper[rows[done]], 2.0 ** -trial[done])
-        low = np.where(done, trial, low)
-        high = np.where(done, high, trial)
-        go = high - low > 0.2
-        rows, low, high = rows[go], low[go], high[go]
-        trial = 0.5 * (low + high)
+    _widest_square(coef, mag, rows, 0.0, FAR, _BISECTIONS, 0.2, upper)
+    # and where that was the widest tried: wider ones (mu <= ||M||_F / FAR says little of a
+    # badly scaled M: entries from 1e-7 to 4e2, 1e-6 apart within a block, whose D-G bound is
+    # 2.4e-6 ||M||_F)
+    rows = rows[upper[rows] <= 1.0 / FAR]
+    _widest_square(coef, mag, rows, np.log2(FAR), _WIDEST, _WIDER, _WIDER_STEP, upper, _WIDER_BOXES)
     upper = np.maximum(upper, lower)
     return upper, lower, xy, settled, tight
+
+
+def _widest_square(
+    coef: np.ndarray,
+    mag: np.ndarray,
+    rows: np.ndarray,
+    low: float,
+    widest: float,
+    steps: int,
+    step: float,
+    upper: np.ndarray,
+    boxes: int = _BOXES,
+) -> None:
+    """The largest square [-rho, rho]^2 proved free of zeros for some ``rows``, rho from 2^low
+    (assumed proved) to ``widest`` (tried first), by ``steps`` bisection steps on log2 rho to
+    within ``step`` (each proof within ``boxes``, :func:`no_zero_in_square`): 1 / rho lowers
+    ``upper`` (in place) where proved."""
+    low_ = np.full(rows.size, float(low))
+    high = np.full(rows.size, np.log2(widest))
+    trial = high.copy()
+    for _ in range(steps + 1):
+        if rows.size == 0:
+            break
+        done = no_zero_in_square(coef[rows], mag[rows], 2.0**trial, boxes=boxes)
+        upper[rows[done]] = np.minimum(upper[rows[done]], 2.0 ** -trial[done])
+        low_ = np.where(done, trial, low_)
+        high = np.where(done, high, trial)
+        go = high - low_ > step
+        rows, low_, high = rows[go], low_[go], high[go]
+        trial = 0.5 * (low_ + high)
 
 
 @functools.cache
@@ -596,7 +630,11 @@ def _halves(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def no_zero_in_square(
-    coef: np.ndarray, mag: np.ndarray, rho: np.ndarray, extra: np.ndarray | None = None
+    coef: np.ndarray,
+    mag: np.ndarray,
+    rho: np.ndarray,
+    extra: np.ndarray | None = None,
+    boxes: int = _BOXES,
 ) -> np.ndarray:
     """Whether f(x, y) = sum_ij c_ij x^i y^j is proved free of zeros on the square
     [-rho, rho]^2, by bisection into boxes each proved by its Bernstein coefficients.
@@ -620,6 +658,8 @@ def no_zero_in_square(
     extra : ndarray, shape (S, a, b) or like ``coef``, optional
         Bounds on the coefficients' errors beyond rounding: the proof then holds for every
         polynomial whose coefficients are within them (of every vertex).
+    boxes : int, optional
+        The most open boxes of one square at a level (more: not proved).
 
     Returns
     -------
@@ -677,7 +717,7 @@ def no_zero_in_square(
         owner, bern, err = owner[~free], bern[~free], err[~free]
         if owner.size == 0 or depth == _DEPTH:
             break
-        over = over_budget(owner, S, 4, _BOXES, _FRONTIER)
+        over = over_budget(owner, S, 4, boxes, _FRONTIER)
         if np.any(over):
             proved &= ~over
             keep = ~over[owner]
