@@ -20,6 +20,8 @@ pytest.importorskip("slycot")
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 import mu_classes
 
+from flexsat.robust import mu
+
 CASES = 24
 
 
@@ -35,3 +37,35 @@ def test_upper_bound_is_within_0_1_percent_of_ab13md(cls):
     assert not np.any(c.bad)
     assert np.all(c.lower <= c.upper)
     assert np.max(c.rel_above) <= 1e-3, _worst(c)
+
+
+@pytest.mark.parametrize(
+    ("name", "scalars"), [("real5_damped_seed21", 5), ("real4_damped_seed25", 4)]
+)
+def test_a_face_of_the_scalings_does_not_stall_the_bound(name, scalars):
+    """Issue 11, mu_classes seed 21 case 39 (five real scalars) and seed 25 case 423 (four),
+    both lightly damped responses (stored): every stage recentred at its current point
+    (Newton's method, the recentred Dinkelbach levels, the method of centres) stalled near a
+    face of the scalings' cone, a D block many decades below the others (D_4 / trace D ~ 1e-20
+    on the four scalars), where the bound tends to a limit above the optimum. The upper bounds
+    were 0.32 % and 0.43 % above AB13MD's certified bound (0.0396755 against 0.0395504,
+    0.1198886 against 0.1193761; the second one still 0.375 % above at tol = 1e-8). Now within
+    0.1 % of it (AB13MD solves the same D-G problem, so the optimum is at or below its bound),
+    certified: the LMI holds with the returned D > 0, G at the upper bound (numpy's eigvalsh),
+    and the lower bound is below it."""
+    M = np.load(Path(__file__).resolve().parents[1] / "data" / "mu" / f"{name}.npy")
+    blocks = [[-1, 0]] * scalars
+    reference, certified = mu_classes.ab13md_bound(M, blocks)
+    assert certified
+    b = mu(M, blocks)
+    assert not b.exact
+    upper = float(b.upper)
+    assert upper <= reference * (1 + 1e-3), f"{upper / reference - 1:.3e} above AB13MD"
+    assert float(b.lower) <= upper
+    D, G = b.D, b.G
+    # (one D and one G parameter per real scalar)
+    assert np.all(D == np.diag(np.diag(D))) and np.all(G == np.diag(np.diag(G)))
+    assert np.linalg.eigvalsh(0.5 * (D + D.conj().T))[0] > 0
+    beta = upper * (1 + 1e-7)
+    F = M.conj().T @ D @ M + 1j * (G @ M - M.conj().T @ G) - beta**2 * D
+    assert np.linalg.eigvalsh(0.5 * (F + F.conj().T))[-1] <= 1e-9 * np.linalg.norm(D, 2)

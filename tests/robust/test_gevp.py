@@ -117,3 +117,39 @@ def test_level_sdp_of_two_complex_scalars_matches_a_scalar_search() -> None:
     assert np.allclose(t, reference, rtol=0, atol=1e-8)
     assert np.allclose(np.real(np.trace(W, axis1=1, axis2=2)), 1.0, atol=1e-6)
     assert np.all(np.linalg.eigvalsh(hermitian(W))[:, 0] > -1e-9)
+
+
+def test_levels_in_fixed_coordinates_leave_a_face_that_recentred_levels_stall_on() -> None:
+    """Four real scalars (issue 11, mu_classes seed 25 case 423, stored): from D = I the
+    recentred levels (each posed where the current D is I, D moving by at most 10x a level)
+    drive D_4 towards 0 and stall on that face, 0.4 % above AB13MD's certified bound (the same
+    D-G problem: its optimum is at or below it, with D_4 the largest block of AB13MD's D).
+    Three levels from there posed in the fixed coordinates of the start (D = I), then the
+    recentred ones, reach it to 1e-6, certified by their own D, G."""
+    from pathlib import Path
+
+    pytest.importorskip("slycot")
+    from slycot import ab13md
+
+    M = np.load(Path(__file__).resolve().parents[1] / "data" / "mu" / "real4_damped_seed25.npy")
+    bound, d, g, _ = ab13md(M.astype(complex), np.ones(4, dtype=int), np.ones(4, dtype=int))
+    # AB13MD's bound on mu^2, checked by its own D, G (numpy's eigvalsh)
+    reference = bound**2
+    X = (
+        np.diag(1 / d)
+        @ (M.conj().T @ np.diag(d**2) @ M + 1j * (np.diag(g) @ M - M.conj().T @ np.diag(g)))
+        @ np.diag(1 / d)
+    )
+    assert np.linalg.eigvalsh(hermitian(X))[-1] <= reference * (1 + 1e-9)
+    basis = Scalings(block_structure([[-1, 0]] * 4, (4, 4)), hermitian=False)
+    eye = np.eye(4, dtype=complex)[None]
+    zero, none = np.zeros_like(eye), np.zeros(1)
+    stalled, D, G = minimise_by_dinkelbach(M[None], basis, eye, zero, none, 1e-8, 40)
+    assert stalled[0] >= reference * (1 + 6e-3)  # on mu^2: 0.3 % on mu
+    assert np.min(np.diag(D[0]).real) <= 1e-6 * np.max(np.diag(D[0]).real)
+    # from the stalled point: its bound falls below the face's limit, and the recentred levels
+    # after (whose bound only falls) cannot go back to it
+    _, D, G = minimise_by_dinkelbach(M[None], basis, D, G, none, 1e-8, 3, fixed=eye)
+    found, D, G = minimise_by_dinkelbach(M[None], basis, D, G, none, 1e-8, 8)
+    certified = float(_mu._certify(M[None], D, G, found)[0])
+    assert np.sqrt(certified) <= np.sqrt(reference) * (1 + 1e-6)

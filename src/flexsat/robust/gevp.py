@@ -21,6 +21,12 @@ any size at the top is as easy as a simple eigenvalue. Each SDP is solved by the
 primal-dual path-following method with Mehrotra's predictor-corrector, batched: one
 (K + 2) x (K + 2) Newton system per matrix and iteration, solved together.
 
+With ``fixed`` (:func:`minimise_by_dinkelbach`), the levels are posed instead in the fixed
+coordinates of a given D, with no trust region: the plain form of Dinkelbach's method, which
+converges only linearly but leaves a face of the cone (a block of D many decades below the
+others, where the bound tends to a limit above the optimum) in a few levels, where the
+recentred ones stall on it.
+
 After the levels, :func:`final_level` solves one more level just below the bound reached with
 no trust region (D >= 1e-4 times the current D): where the optimum lies lower (approached as a
 block of D tends to singular) its minimiser is a better point; where it does not, the SDP's
@@ -56,6 +62,9 @@ _INEXACT = 0.3
 _FLOOR = 0.1
 # a level that lowers the bound by less than this times tol ends the iteration (converged)
 _PROGRESS = 0.01
+# the floor on D of the levels posed in fixed coordinates (minimise_by_dinkelbach(fixed=)),
+# relative to the fixed D
+_FIXED_FLOOR = 1e-6
 # corrections of a level's dual point onto the G conditions
 _PROJECTIONS = 2
 # the iterates of a level's SDP whose dual points are returned, each put back on its
@@ -289,6 +298,7 @@ def minimise_by_dinkelbach(
     tol: float,
     levels: int = _LEVELS,
     settle: float = 0.0,
+    fixed: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Optimal D-G bound (on mu squared) for M (S, N, N) from the scalings D0 > 0, G0.
 
@@ -308,6 +318,16 @@ def minimise_by_dinkelbach(
         Limit on Dinkelbach's levels.
     settle : float, optional
         A matrix also stops once its bound on mu is within this (relative) of ``lower``.
+    fixed : ndarray, shape (S, N, N), optional
+        Pose every level in the coordinates where this D (Hermitian positive definite) is I,
+        normalised to trace N there, instead of the current D's, with the floor on D at
+        ``_FIXED_FLOOR`` I (or half the current D's smallest eigenvalue there, if smaller): no
+        trust region, Dinkelbach's method in its plain form. The recentred levels move each
+        block of D by a bounded factor, so that a point near a face of the cone (a block of D
+        many decades below the others, where the bound tends to a limit above the optimum:
+        it is stationary in the recentred coordinates' logarithmic geometry, not in D's
+        linear one) takes as many levels to leave it as the decades it spans; these levels
+        leave it in a few.
 
     Returns
     -------
@@ -327,12 +347,29 @@ def minimise_by_dinkelbach(
     for level in range(levels + 1):
         if active.size == 0:
             break
-        sane, R, _, Mc, Gc = _recentred(M[active], D[active], G[active])
+        if fixed is None:
+            sane, R, _, Mc, Gc = _recentred(M[active], D[active], G[active])
+            Dc = None
+        else:
+            # the current point in the fixed coordinates, normalised to trace N there
+            sane, R, Ri, Mc, _ = _recentred(M[active], fixed[active], G[active])
+            Dc = hermitian(Ri @ D[active][sane] @ Ri)
+            Gc = hermitian(Ri @ G[active][sane] @ Ri)
+            size = np.real(np.trace(Dc, axis1=1, axis2=2)) / N
+            Dc, Gc = Dc / size[:, None, None], Gc / size[:, None, None]
+            w, U = np.linalg.eigh(Dc)
+            usable = (w[:, 0] > 0) & np.all(np.isfinite(Gc), axis=(1, 2))
+            sane, R, Mc, Dc, Gc, w, U = (a[usable] for a in (sane, R, Mc, Dc, Gc, w, U))
         active = active[sane]
         if active.size == 0:
             break
         MH = _adjoint(Mc)
-        lam = np.linalg.eigvalsh(hermitian(MH @ Mc + 1j * (Gc @ Mc - MH @ Gc)))[:, -1]
+        if Dc is None:
+            lam = np.linalg.eigvalsh(hermitian(MH @ Mc + 1j * (Gc @ Mc - MH @ Gc)))[:, -1]
+        else:
+            A = hermitian(MH @ Dc @ Mc + 1j * (Gc @ Mc - MH @ Gc))
+            T = U / np.sqrt(w)[:, None, :]
+            lam = np.linalg.eigvalsh(hermitian(_adjoint(T) @ A @ T))[:, -1]
         improved = lam < best[active]
         best[active[improved]] = lam[improved]
         best_D[active[improved]] = D[active][improved]
@@ -349,14 +386,17 @@ def minimise_by_dinkelbach(
         # scaled to a bound of 1
         s = np.sqrt(lam)
         Mc = Mc / s[:, None, None]
+        start = np.broadcast_to(eye, Mc.shape) if Dc is None else Dc[keep]
         x0 = np.concatenate(
-            [
-                scalings.d_coordinates(np.broadcast_to(eye, Mc.shape)),
-                scalings.g_coordinates(Gc / s[:, None, None]),
-            ],
+            [scalings.d_coordinates(start), scalings.g_coordinates(Gc / s[:, None, None])],
             axis=1,
         )
-        x, _ = _level_sdp(Mc, scalings, E, F, x0)
+        if Dc is None:
+            x, _ = _level_sdp(Mc, scalings, E, F, x0)
+        else:
+            # (the start strictly inside D >= floor I: the IPM's slacks start positive)
+            floor = min(_FIXED_FLOOR, 0.5 * float(np.min(w[keep, 0])))
+            x, _ = _level_sdp(Mc, scalings, E, F, x0, floor)
         Dn = np.einsum("sk,kij->sij", x[:, :n_d], E)
         Gn = np.einsum("sk,kij->sij", x[:, n_d:], F) * s[:, None, None]
         D[active] = hermitian(R @ Dn @ R)

@@ -36,7 +36,12 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
 2. The method of centres (:mod:`flexsat.robust.centres`) for the entries left without either,
    started from Newton's best point and, where that leaves a gap to the lower bound, from the
    Osborne balancing. The lower bounds of those entries are computed first, so that the
-   centres stop where they meet them and drop a point whose bound falls below them.
+   centres stop where they meet them and drop a point whose bound falls below them. Where a
+   gap beyond tol is still left (and Dinkelbach's Newton systems are small), Dinkelbach's
+   levels posed in the fixed coordinates of the Osborne balancing, from the best point so far,
+   then the recentred levels: every stage before works in coordinates recentred at its own
+   point, where a face of the scalings' cone (a block of D many decades below the others,
+   with the bound tending to a limit above the optimum) looks stationary.
 3. The bound returned is the smallest of the candidates (sigma_max(M) with D = I, Osborne
    balancing, Newton's method, Dinkelbach's method, the method of centres), each re-checked
    against its own D and G from scratch: the largest eigenvalue of the balanced pencil plus a
@@ -159,6 +164,9 @@ _CLUSTER_ROUNDS = 2
 _FINAL_LEVEL = 3e-6
 _FINAL_FLOOR = 1e-4
 _FINAL_GAP = 0.05
+# Dinkelbach's levels in fixed coordinates on the rows the method of centres leaves with a gap
+# (_escape; then the recentred levels)
+_ESCAPE_LEVELS = 3
 
 
 @dataclass(frozen=True)
@@ -1011,6 +1019,7 @@ def _bounds(
             rows = rows[(reached - lower[rows] > tol * reached) & ~stopped[rows]]
             if rows.size == 0:
                 break
+        left = rows
         if rows.size and not basis.diagonal:
             # and the centres among diagonal scalings, from the diagonal layout's point: with
             # a large repeated real scalar the full ones can stop far above the optimum
@@ -1031,6 +1040,8 @@ def _bounds(
                 meet = functools.partial(_rows_of, lower_of, rows)
                 found, found_bound, _, _ = _cluster_stage(Ms[rows], first, at, tol, steps, meet)
                 add_candidate(rows, *_normalised(*found.matrices()), found_bound)
+        if left.size and dinkelbach:
+            _escape(Ms, basis, left, d_osborne, candidates, lower, tol, add_candidate)
     upper, D, G = _best_certified(Ms, candidates)
     # where a gap beyond tol is left with real blocks: descent over the perturbation's real
     # parameters (where it has not run from the same bound); and on the stopped rows where the
@@ -1244,6 +1255,58 @@ def _by_dinkelbach(
         if rows.size == 0:
             break
     return rows
+
+
+def _escape(
+    M: np.ndarray,
+    basis: Scalings,
+    rows: np.ndarray,
+    d_osborne: np.ndarray,
+    candidates: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    lower: np.ndarray,
+    tol: float,
+    add_candidate: Callable[..., object],
+) -> None:
+    """Dinkelbach's method posed in the fixed coordinates of the Osborne balancing (no
+    recentring, no trust region: :func:`minimise_by_dinkelbach` with ``fixed``) on the rows
+    that the method of centres leaves with a gap beyond tol, from the best point claimed so
+    far (over ``candidates``); its point joins them.
+
+    Every stage before works in coordinates recentred at its current point (Newton's method in
+    balanced coordinates, the recentred levels and centres): there a point near a face of the
+    cone, a block of D many decades below the others, is stationary where the bound tends to
+    a limit above the optimum along that face (in D's linear geometry it is no minimum: the
+    bound falls along the segment to the optimum), and each of those stages stalls at it.
+    Four real scalars, issue 11's mu_classes seed 25 case 423: every stage ended 0.43 % above
+    AB13MD's certified 0.119376 (still 0.38 % at tol = 1e-8, D_4 / trace D ~ 1e-20 there;
+    AB13MD's D_4 is its largest block); five, seed 21 case 39: 0.0396755, 0.32 % above
+    0.0395504. From the best point so far, the fixed levels' first gain puts the bound below
+    the face's limit, so that the recentred levels after them (their bound only falls) cannot
+    return to it: they run where the fixed ones gained more than tol / 2.
+    """
+    claims = np.array([np.where(np.isfinite(c[rows]), c[rows], np.inf) for _, _, c in candidates])
+    pick = np.argmin(claims, axis=0)
+    D0, G0 = np.empty((2, rows.size, *M.shape[1:]), complex)
+    for c in np.unique(pick):
+        part = np.flatnonzero(pick == c)
+        D0[part], G0[part] = candidates[c][0][rows[part]], candidates[c][1][rows[part]]
+    slots = np.repeat(np.arange(d_osborne.shape[1]), [b.size for b in basis.structure.blocks])
+    fixed = _as_matrix((d_osborne[rows] ** 2)[:, slots].astype(complex))
+    found, D, G = minimise_by_dinkelbach(
+        M[rows], basis, D0, G0, lower[rows], tol, _ESCAPE_LEVELS, 0.5 * tol, fixed=fixed
+    )
+    add_candidate(rows, *_normalised(D, G), found)
+    # then the recentred levels (which converge fast from a point off the face) where those
+    # left it: the bound lower than the start's claim by more than tol / 2
+    with np.errstate(invalid="ignore"):
+        moved = np.flatnonzero(
+            np.sqrt(found) < np.sqrt(claims[pick, np.arange(rows.size)]) * (1 - 0.5 * tol)
+        )
+    if moved.size:
+        found, D, G = minimise_by_dinkelbach(
+            M[rows[moved]], basis, D[moved], G[moved], lower[rows[moved]], tol, settle=0.5 * tol
+        )
+        add_candidate(rows[moved], *_normalised(D, G), found)
 
 
 def _kink_stage(
