@@ -68,7 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
-from flexsat.robust.blocks import BlockStructure, block_structure
+from flexsat.robust.blocks import Block, BlockStructure, block_structure
 from flexsat.robust.centres import minimise_by_centres
 from flexsat.robust.dgdual import dual_lower_bound
 from flexsat.robust.gevp import final_level, minimise_by_dinkelbach
@@ -843,6 +843,7 @@ def _bounds(
     # Dinkelbach's method where its dense Newton systems are small (K^2 N^2 products per matrix
     # and iteration: a drive angle's 8 x 8 repeated block, K = 136, is left to the stages after)
     dinkelbach = (basis.n_d + basis.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE
+    small_diagonal = (first.n_d + first.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE
 
     def by_dinkelbach(rows: np.ndarray, at: Frame) -> np.ndarray:
         """Dinkelbach's method on the full Hermitian bound of some rows from their frame
@@ -1054,6 +1055,15 @@ def _bounds(
                 add_candidate(rows, *_normalised(*found.matrices()), found_bound)
         if left.size and dinkelbach:
             _escape(Ms, basis, left, d_osborne, candidates, lower, tol, add_candidate)
+        elif left.size and not basis.diagonal and small_diagonal:
+            # the full Hermitian layout's Newton systems too large: the escape among diagonal
+            # scalings (contained in the full ones), from the diagonal points so far
+            diagonal = [
+                c
+                for c in candidates
+                if np.all(_off_diagonal(c[0][left]) == 0) and np.all(_off_diagonal(c[1][left]) == 0)
+            ]
+            _escape(Ms, first, left, d_osborne, diagonal, lower, tol, add_candidate)
     if dinkelbach and not basis.diagonal:
         # the diagonal scalings are among the full ones, so the full bound should never end
         # above the diagonal solve's: where no certificate proves the full solve optimal, nor
@@ -1214,8 +1224,17 @@ def _cluster_stage(
         gain = r.bound < best_bound[rows]
         best.put(rows[gain], r.frame.take(np.flatnonzero(gain)))
         best_bound[rows[gain]] = r.bound[gain]
-        settled[rows[r.converged]] = True
-        rows = rows[~r.converged]
+        converged = r.converged.copy()
+        if lower is not None and np.any(converged):
+            c = np.flatnonzero(converged)
+            eig = r.eig.take(c)
+            dual = np.zeros(c.size, dtype=bool)
+            for p in (1, 2):
+                Y = cluster_multiplier(eig, basis, p)
+                dual |= proved(M[rows[c]], basis, r.frame.take(c), eig, Y, tol)
+            converged[c] = dual
+        settled[rows[converged]] = True
+        rows = rows[~converged]
     rows = _unmet(rows, best_bound, lower, tol)
     if rows.size:
         found, found_bound, _, last, s = _kink_stage(
@@ -1326,8 +1345,8 @@ def _escape(
     for c in np.unique(pick):
         part = np.flatnonzero(pick == c)
         D0[part], G0[part] = candidates[c][0][rows[part]], candidates[c][1][rows[part]]
-    slots = np.repeat(np.arange(d_osborne.shape[1]), [b.size for b in basis.structure.blocks])
-    fixed = _as_matrix((d_osborne[rows] ** 2)[:, slots].astype(complex))
+    split = _split(basis.structure)
+    fixed = _as_matrix((_osborne(M[rows], split) ** 2 @ split.membership()).astype(complex))
     found, D, G = minimise_by_dinkelbach(
         M[rows], basis, D0, G0, lower[rows], tol, _ESCAPE_LEVELS, 0.5 * tol, fixed=fixed
     )
@@ -1413,6 +1432,11 @@ def _largest_gram(M: np.ndarray) -> np.ndarray:
     """sigma_max(M)^2 for a stack (S, N, N): the top eigenvalue of M^H M."""
     gram = np.conj(np.swapaxes(M, -1, -2)) @ M
     return np.linalg.eigvalsh(hermitian(gram))[:, -1]
+
+
+def _off_diagonal(X: np.ndarray) -> np.ndarray:
+    """The matrices of a stack (..., N, N) with their diagonals zeroed."""
+    return X * (1 - np.eye(X.shape[-1]))
 
 
 def _as_matrix(X: np.ndarray) -> np.ndarray:
@@ -1676,6 +1700,19 @@ def _power_iteration(
         low, delta, fixed = (np.concatenate(x) for x in zip(*parts, strict=True))
     ok = np.isfinite(low) & (low >= 0) & np.isfinite(delta).all(axis=(1, 2))
     return np.where(ok, low, 0.0), np.where(ok[:, None, None], delta, 0), fixed
+
+
+def _split(structure: BlockStructure) -> BlockStructure:
+    """The structure with every repeated scalar of multiplicity r as r scalars of its kind
+    (full blocks kept): its block scalings are the diagonal scalings of the slots, one per
+    scalar."""
+    blocks: list[Block] = []
+    for b in structure.blocks:
+        if b.repeated:
+            blocks += [Block(b.kind, 1, 1, b.start + k) for k in range(b.size)]
+        else:
+            blocks.append(b)
+    return BlockStructure(tuple(blocks), structure.n_out, structure.n_in, structure.size)
 
 
 def _osborne(M: np.ndarray, structure: BlockStructure, sweeps: int = 12) -> np.ndarray:
