@@ -69,3 +69,47 @@ def test_a_face_of_the_scalings_does_not_stall_the_bound(name, scalars):
     beta = upper * (1 + 1e-7)
     F = M.conj().T @ D @ M + 1j * (G @ M - M.conj().T @ G) - beta**2 * D
     assert np.linalg.eigvalsh(0.5 * (F + F.conj().T))[-1] <= 1e-9 * np.linalg.norm(D, 2)
+
+
+def _block_diagonal(X: np.ndarray, sizes: list[int]) -> bool:
+    """X zero outside the diagonal blocks of the given sizes."""
+    mask = np.zeros(X.shape, dtype=bool)
+    start = 0
+    for r in sizes:
+        mask[start : start + r, start : start + r] = True
+        start += r
+    return bool(np.all(X[~mask] == 0))
+
+
+@pytest.mark.parametrize("case", ["seed13_case430", "seed14_case134"])
+@pytest.mark.parametrize("scalings", ["diagonal", "full"])
+def test_badly_scaled_repeated_scalars_reach_ab13md(case, scalings):
+    """Issue 11's class generator, fresh seeds 13 (case 430: three repeated real scalars of 2)
+    and 14 (case 134: real 3, complex 2, real 3), matrices of kind "scaled" (rows and columns
+    scaled by 1e-3..1e3; stored). AB13MD's certified bound is that of the split structure,
+    i.e. of the diagonal scalings, which the full Hermitian ones contain, so both solves must
+    end at or below it. They stalled 1.3x-3.7x above (seed 13: 0.408 diagonal, 0.240 full
+    against 0.1818; seed 14: 115.3 and 169.9 against 45.70): the cluster stage's Newton split
+    took a point near a face of the scalings' cone (D entries 1e-6 of the largest) for the
+    optimum, and the escape's fixed coordinates, the balancing by block, cannot undo scalings
+    that differ within a repeated block. Certified as in the test above: D > 0 with the
+    layout's pattern, the LMI negative semidefinite at the upper bound, lower <= upper."""
+    data = np.load(Path(__file__).resolve().parents[1] / "data" / "mu" / "repeated_scaled_dg.npz")
+    M, blocks = data[case], data[case + "_blocks"].tolist()
+    reference, certified = mu_classes.ab13md_bound(M, blocks)
+    assert certified
+    b = mu(M, blocks, scalings="diagonal") if scalings == "diagonal" else mu(M, blocks)
+    assert not b.exact
+    upper = float(b.upper)
+    assert upper <= reference * (1 + 1e-3), f"{upper / reference - 1:.3e} above AB13MD"
+    assert float(b.lower) <= upper
+    D, G = b.D, b.G
+    sizes = [1] * M.shape[0] if scalings == "diagonal" else [abs(r) for r, _ in blocks]
+    assert _block_diagonal(D, sizes) and _block_diagonal(G, sizes)
+    # (G only on the real scalars)
+    real = np.concatenate([np.full(abs(r), r < 0) for r, _ in blocks])
+    assert np.all(G[~real] == 0) and np.all(G[:, ~real] == 0)
+    assert np.linalg.eigvalsh(0.5 * (D + D.conj().T))[0] > 0
+    beta = upper * (1 + 1e-7)
+    F = M.conj().T @ D @ M + 1j * (G @ M - M.conj().T @ G) - beta**2 * D
+    assert np.linalg.eigvalsh(0.5 * (F + F.conj().T))[-1] <= 1e-9 * np.linalg.norm(D, 2)
