@@ -1054,7 +1054,7 @@ def _bounds(
                 found, found_bound, _, _ = _cluster_stage(Ms[rows], first, at, tol, steps, meet)
                 add_candidate(rows, *_normalised(*found.matrices()), found_bound)
         if left.size and dinkelbach:
-            _escape(Ms, basis, left, d_osborne, candidates, lower, tol, add_candidate)
+            _escape(Ms, basis, left, candidates, lower, tol, add_candidate)
         elif left.size and not basis.diagonal and small_diagonal:
             # the full Hermitian layout's Newton systems too large: the escape among diagonal
             # scalings (contained in the full ones), from the diagonal points so far
@@ -1063,7 +1063,7 @@ def _bounds(
                 for c in candidates
                 if np.all(_off_diagonal(c[0][left]) == 0) and np.all(_off_diagonal(c[1][left]) == 0)
             ]
-            _escape(Ms, first, left, d_osborne, diagonal, lower, tol, add_candidate)
+            _escape(Ms, first, left, diagonal, lower, tol, add_candidate)
     if dinkelbach and not basis.diagonal:
         # the diagonal scalings are among the full ones, so the full bound should never end
         # above the diagonal solve's: where no certificate proves the full solve optimal, nor
@@ -1224,6 +1224,10 @@ def _cluster_stage(
         gain = r.bound < best_bound[rows]
         best.put(rows[gain], r.frame.take(np.flatnonzero(gain)))
         best_bound[rows[gain]] = r.bound[gain]
+        # on the final layout its convergence settles a row only where the dual test proves it:
+        # near a face of the cone (a D entry 1e-6 of the largest) the bound's derivatives
+        # vanish with D and Newton's test passes far above the optimum (issue 11's seed 13 case
+        # 430, kind "scaled": trusted at 0.408, where the escape reaches 0.0617)
         converged = r.converged.copy()
         if lower is not None and np.any(converged):
             c = np.flatnonzero(converged)
@@ -1316,14 +1320,15 @@ def _escape(
     M: np.ndarray,
     basis: Scalings,
     rows: np.ndarray,
-    d_osborne: np.ndarray,
     candidates: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     lower: np.ndarray,
     tol: float,
     add_candidate: Callable[..., object],
 ) -> None:
-    """Dinkelbach's method posed in the fixed coordinates of the Osborne balancing (no
-    recentring, no trust region: :func:`minimise_by_dinkelbach` with ``fixed``) on the rows
+    """Dinkelbach's method posed in the fixed coordinates of the Osborne balancing of the
+    split structure (every repeated scalar as independent scalars, :func:`_split`: diagonal
+    scalings, among both layouts'; no recentring, no trust region:
+    :func:`minimise_by_dinkelbach` with ``fixed``) on the rows
     that the method of centres leaves with a gap beyond tol, from the best point claimed so
     far (over ``candidates``); its point joins them.
 
@@ -1337,7 +1342,11 @@ def _escape(
     AB13MD's D_4 is its largest block); five, seed 21 case 39: 0.0396755, 0.32 % above
     0.0395504. From the best point so far, the fixed levels' first gain puts the bound below
     the face's limit, so that the recentred levels after them (their bound only falls) cannot
-    return to it: they run where the fixed ones gained more than tol / 2.
+    return to it: they run where the fixed ones gained more than tol / 2. The balancing by
+    block (one scale for all of a repeated block's slots) cannot undo row and column scalings
+    that differ within a repeated block: issue 11's seed 14 case 134 (kind "scaled", real 3,
+    complex 2, real 3), diagonal scalings, ended at 115.3 in it, 2.5 times AB13MD's 45.70;
+    32.38 now.
     """
     claims = np.array([np.where(np.isfinite(c[rows]), c[rows], np.inf) for _, _, c in candidates])
     pick = np.argmin(claims, axis=0)
