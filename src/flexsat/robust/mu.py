@@ -38,7 +38,8 @@ Frobenius norm (by an exact power of two times the norm, scaled back at the end)
    Osborne balancing. The lower bounds of those entries are computed first, so that the
    centres stop where they meet them and drop a point whose bound falls below them. Where a
    gap beyond tol is still left (and Dinkelbach's Newton systems are small), Dinkelbach's
-   levels posed in the fixed coordinates of the Osborne balancing, from the best point so far,
+   levels posed in the fixed coordinates of the Osborne balancing of the split structure
+   (every repeated scalar as independent scalars), from the best point so far,
    then the recentred levels: every stage before works in coordinates recentred at its own
    point, where a face of the scalings' cone (a block of D many decades below the others,
    with the bound tending to a limit above the optimum) looks stationary. With full Hermitian
@@ -843,6 +844,7 @@ def _bounds(
     # Dinkelbach's method where its dense Newton systems are small (K^2 N^2 products per matrix
     # and iteration: a drive angle's 8 x 8 repeated block, K = 136, is left to the stages after)
     dinkelbach = (basis.n_d + basis.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE
+    # (the same test for the diagonal layout of a full Hermitian solve)
     small_diagonal = (first.n_d + first.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE
 
     def by_dinkelbach(rows: np.ndarray, at: Frame) -> np.ndarray:
@@ -1049,7 +1051,7 @@ def _bounds(
             stalled = found * (1 - tol) ** -2 <= bound[rows]
             rows = rows[stalled | (bound[rows] >= diagonal_bound[rows] * (1 - tol) ** 2)]
             at = diagonal_frame.take(rows)
-            if rows.size and (first.n_d + first.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE:
+            if rows.size and small_diagonal:
                 meet = functools.partial(_rows_of, lower_of, rows)
                 found, found_bound, _, _ = _cluster_stage(Ms[rows], first, at, tol, steps, meet)
                 add_candidate(rows, *_normalised(*found.matrices()), found_bound)

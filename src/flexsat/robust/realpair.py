@@ -87,8 +87,9 @@ FAR = 1024.0
 # a square of this half-side (times ||M||_F) proved free of zeros makes mu negligible: mu's
 # caller skips the D-G solve there
 NEGLIGIBLE = 256.0
-# bisection steps on log2 rho for the largest square free of zeros
+# bisection steps on log2 rho for the largest square free of zeros, to within _BISECTION_STEP
 _BISECTIONS = 6
+_BISECTION_STEP = 0.2
 # where the square of FAR is proved free: wider ones, up to _WIDEST (a badly scaled M, its
 # loops' gains far below ||M||_F), by _WIDER bisection steps on log2 rho to within _WIDER_STEP
 _WIDEST = 2.0**40
@@ -192,7 +193,7 @@ def real_pair_mu(
         keep = rho >= 1.0
         rows, rho = rows[keep], rho[keep]
     rows = np.flatnonzero(~settled & ~found)
-    _widest_square(coef, mag, rows, 0.0, FAR, _BISECTIONS, 0.2, upper)
+    _widest_square(coef, mag, rows, 0.0, FAR, _BISECTIONS, _BISECTION_STEP, upper)
     # and where that was the widest tried: wider ones (mu <= ||M||_F / FAR says little of a
     # badly scaled M: entries from 1e-7 to 4e2, 1e-6 apart within a block, whose D-G bound is
     # 2.4e-6 ||M||_F)
