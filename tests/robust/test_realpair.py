@@ -11,7 +11,12 @@ import scipy.optimize
 
 from flexsat.robust import mu
 from flexsat.robust.realmu import real_scalar_mu
-from flexsat.robust.realpair import pair_coefficients, real_pair_mu
+from flexsat.robust.realpair import (
+    _resultant_roots_batch,
+    _value,
+    pair_coefficients,
+    real_pair_mu,
+)
 
 MARGINS = (1e-9, 1e-5)
 SIZES = [(1, 2), (2, 1), (2, 2), (1, 3), (3, 2), (2, 5)]
@@ -25,6 +30,43 @@ def _delta(x: float, y: float, sizes: tuple[int, int]) -> np.ndarray:
 def _random(rng: np.random.Generator, count: int, N: int) -> np.ndarray:
     M = rng.normal(size=(count, N, N)) + 1j * rng.normal(size=(count, N, N))
     return M / np.linalg.norm(M, axis=(1, 2))[:, None, None]
+
+
+@pytest.mark.parametrize("sizes", SIZES)
+def test_horner_values_agree_with_numpy_polyval2d(sizes):
+    """_value (Horner's rule, vectorised over a stack) against numpy's polyval2d, point by
+    point, at points up to 1e3 (the polynomials' values span many decades there)."""
+    rng = np.random.default_rng(7 + sum(sizes))
+    a, b = sizes[0] + 1, sizes[1] + 1
+    coef = rng.normal(size=(6, a, b)) + 1j * rng.normal(size=(6, a, b))
+    x = rng.normal(scale=30.0, size=(6, 9))
+    y = rng.normal(scale=30.0, size=(6, 9))
+    got = _value(coef, x, y)
+    for s in range(6):
+        want = np.polynomial.polynomial.polyval2d(x[s], y[s], coef[s])
+        scale = np.polynomial.polynomial.polyval2d(np.abs(x[s]), np.abs(y[s]), np.abs(coef[s]))
+        assert np.all(np.abs(got[s] - want) <= 1e-13 * scale)
+
+
+@pytest.mark.parametrize("sizes", SIZES)
+def test_the_real_form_of_the_conjugate_resultant_keeps_its_roots(sizes):
+    """The resultant of f and its conjugate-coefficient polynomial by the real matrix
+    polynomial (rows of P -> real parts, rows of conj(P) -> imaginary parts of P's) has the
+    complex Sylvester pencil's roots, and each f's real zeros among them, x exactly real."""
+    rng = np.random.default_rng(11 + sum(sizes))
+    N = sum(sizes)
+    M = _random(rng, 5, N)
+    coef, _ = pair_coefficients(M, sizes)
+    owner_c, roots_c = _resultant_roots_batch(coef, np.conj(coef))
+    owner_r, roots_r = _resultant_roots_batch(coef, np.conj(coef), conjugate=True)
+    for s in range(5):
+        c, r = np.sort_complex(roots_c[owner_c == s]), roots_r[owner_r == s]
+        assert c.size == r.size > 0
+        # each complex-pencil root has a real-form root beside it (relative to its size)
+        gap = np.min(np.abs(c[:, None] - r[None, :]), axis=1)
+        assert np.all(gap <= 1e-7 * (1 + np.abs(c)))
+        # the real form's roots are real or in conjugate pairs, to rounding
+        assert np.allclose(np.sort_complex(r), np.sort_complex(np.conj(r)), rtol=1e-8, atol=1e-10)
 
 
 @pytest.mark.parametrize("sizes", SIZES)

@@ -292,10 +292,17 @@ def pair_coefficients(M: np.ndarray, sizes: tuple[int, int]) -> tuple[np.ndarray
 
 
 def _value(coef: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """f(x, y) for coefficients (S, a, b) and points (S, K)."""
-    px = x[..., None] ** np.arange(coef.shape[1])  # (S, K, a)
-    py = y[..., None] ** np.arange(coef.shape[2])
-    return np.einsum("ska,sab,skb->sk", px, coef, py)
+    """f(x, y) for coefficients (S, a, b) and points (S, K), by Horner's rule in y within
+    Horner's rule in x (a b multiply-adds on (S, K) arrays: ten times fewer operations than
+    the sum over the powers' outer products)."""
+    a, b = coef.shape[1:]
+    out = np.zeros(x.shape, complex)
+    for i in range(a - 1, -1, -1):
+        row = np.broadcast_to(coef[:, i, b - 1, None], x.shape)
+        for j in range(b - 2, -1, -1):
+            row = row * y + coef[:, i, j, None]
+        out = row if i == a - 1 else out * x + row
+    return out
 
 
 def _partials(coef: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -356,13 +363,13 @@ def _candidates(M: np.ndarray, sizes: tuple[int, int], coef: np.ndarray) -> np.n
     # with the partial derivative along the free variable (real f: tangency)
     for swap in (False, True):
         P = np.swapaxes(coef, 1, 2) if swap else coef
-        for Q, rows in (
-            (np.swapaxes(fx, 1, 2) if swap else fy, nearly_real),
-            (np.conj(P), complex_f),
+        for Q, rows, conjugate in (
+            (np.swapaxes(fx, 1, 2) if swap else fy, nearly_real, False),
+            (np.conj(P), complex_f, True),
         ):
             if rows.size == 0:
                 continue
-            owner_t, t = _resultant_roots_batch(P[rows], Q[rows])
+            owner_t, t = _resultant_roots_batch(P[rows], Q[rows], conjugate)
             owner_t = rows[owner_t]
             owner_t, t = _near_real_items(owner_t, t)
             if t.size == 0:
@@ -401,14 +408,26 @@ def _candidates(M: np.ndarray, sizes: tuple[int, int], coef: np.ndarray) -> np.n
     norms = np.max(np.abs(pts), axis=1)
     usable = np.all(np.isfinite(pts), axis=1) & (norms > 0)
     owner, pts, norms = owner[usable], pts[usable], norms[usable]
-    point, ok = _verified(M[owner], sizes, pts)
-    # the candidate of least (polished) norm that verifies, per matrix
-    owner, point, norms = owner[ok], point[ok], norms[ok]
+    # the candidate of least (polished) norm that verifies, per matrix: each matrix's
+    # candidates in that order, verified a rank at a time (each verification is the
+    # candidate's own, so the first to pass is the one the least norm among all verified
+    # would pick; the rest are never verified)
     first = np.lexsort((norms, owner))
-    owner, point = owner[first], point[first]
-    lead = np.ones(owner.size, dtype=bool)
-    lead[1:] = owner[1:] != owner[:-1]
-    best[owner[lead]] = point[lead]
+    owner, pts = owner[first], pts[first]
+    count = np.bincount(owner, minlength=S)
+    rank = np.arange(owner.size) - np.repeat(np.cumsum(count) - count, count)
+    with np.errstate(all="ignore"):
+        norm_2 = np.zeros(S)
+        present = np.flatnonzero(count)
+        norm_2[present] = np.linalg.norm(M[present], 2, axis=(1, 2))
+    open_ = np.ones(S, dtype=bool)
+    for k in range(int(count.max(initial=0))):
+        take = np.flatnonzero((rank == k) & open_[owner])
+        if take.size == 0:
+            break
+        point, ok = _verified(M[owner[take]], sizes, pts[take], norm_2[owner[take]])
+        best[owner[take[ok]]] = point[ok]
+        open_[owner[take[ok]]] = False
     return best
 
 
@@ -425,10 +444,18 @@ def _degrees(P: np.ndarray, axis: int) -> np.ndarray:
     return np.where(np.any(nonzero, axis=1), last, -1)
 
 
-def _resultant_roots_batch(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _resultant_roots_batch(
+    P: np.ndarray, Q: np.ndarray, conjugate: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """The roots t of the resultant in y of P(t, y) and Q(t, y) for each pair (P[s], Q[s])
     (coefficients (S, a, b), t on the first axis), flat: (owner, root). They are the finite
     eigenvalues of the linearised Sylvester matrix polynomial.
+
+    With ``conjugate`` (Q = conj(P) coefficientwise), the Sylvester matrix's rows of Q are
+    those of P conjugated (for real t): its rows of P replaced by their real parts and its
+    rows of Q by the imaginary parts of P's (an invertible row transform, the same
+    eigenvalues) make the matrix polynomial real, and its eigenproblem real (a quarter of
+    the complex one's arithmetic; real roots come out real, the others in conjugate pairs).
 
     Matrices with the same degrees share one Sylvester matrix polynomial shape; where its
     leading matrix coefficient is well conditioned, the pencil is the standard eigenproblem of
@@ -450,6 +477,8 @@ def _resultant_roots_batch(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np
         for row in range(mk):
             for j in range(nk + 1):
                 syl[:, : Q.shape[1], nk + row, row + nk - j] = Q[rows, :, j]
+        if conjugate and mk == nk:
+            syl = np.concatenate([syl[:, :, :nk].real, syl[:, :, :nk].imag], axis=2)
         present = np.any(syl != 0, axis=(2, 3))  # (G, d + 1)
         top = d - np.argmax(present[:, ::-1], axis=1)
         top = np.where(np.any(present, axis=1), top, 0)
@@ -475,7 +504,7 @@ def _resultant_roots_batch(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np
             tail = np.linalg.solve(
                 sub[:, dk], np.concatenate(list(np.moveaxis(sub[:, :dk], 1, 0)), axis=-1)
             )
-            C = np.zeros((G, dk * size, dk * size), complex)
+            C = np.zeros((G, dk * size, dk * size), sub.dtype)
             C[:, : (dk - 1) * size, size:] = np.eye((dk - 1) * size)
             C[:, (dk - 1) * size :, :] = -tail
             ev = np.linalg.eigvals(C)
@@ -516,15 +545,14 @@ def _roots_batch(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _verified(
-    M: np.ndarray, sizes: tuple[int, int], points: np.ndarray
+    M: np.ndarray, sizes: tuple[int, int], points: np.ndarray, norm: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Candidates ``points`` (P, 2) of matrices M (P, N, N) after Gauss-Newton steps on
-    det(I - M Delta) itself, and whether each is verified: I - M Delta is then singular to
-    1e-8 relative (its smallest singular value at most 1e-8 ||M||_2 ||Delta||_2: I - M' Delta
-    is singular for some M' within 1e-8 ||M||_2 of M)."""
+    """Candidates ``points`` (P, 2) of matrices M (P, N, N), ``norm`` = ||M||_2 (P,), after
+    Gauss-Newton steps on det(I - M Delta) itself, and whether each is verified: I - M Delta
+    is then singular to 1e-8 relative (its smallest singular value at most 1e-8 ||M||_2
+    ||Delta||_2: I - M' Delta is singular for some M' within 1e-8 ||M||_2 of M)."""
     P, N, _ = M.shape
     first = np.arange(N) < sizes[0]
-    norm = np.linalg.norm(M, 2, axis=(1, 2)) if P else np.zeros(0)
     eye = np.eye(N)
 
     def distance(rows: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
