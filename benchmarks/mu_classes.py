@@ -28,6 +28,7 @@ structure it returns 0 instead of |Z| (slycot's documentation), so those are com
 from __future__ import annotations
 
 from dataclasses import dataclass
+from fractions import Fraction
 
 import control
 import numpy as np
@@ -364,7 +365,9 @@ def real_scalar_reference(M: np.ndarray, radius: float, points: int = 200_001) -
     the sign changes of Im(a conj(b)) of f = a + b x over a grid of t, bisected to rounding.
     Real M: a grid of all coordinates but one (``points`` ** (k - 1) values: keep ``points``
     near 2,000 for k = 3), that one solved. The coefficients a, b, ... come from determinants
-    evaluated at the grid points.
+    evaluated at the grid points; for k = 2 from M's entries and det M, and Im(a conj(b))'s
+    coefficients in t in rational arithmetic (a nilpotent M's det M is at the rounding level of
+    its entries' products, and so is the cancellation in Im(a conj(b)); each is rounded once).
     """
     k = M.shape[0]
     M = np.asarray(M, dtype=complex)
@@ -376,17 +379,33 @@ def real_scalar_reference(M: np.ndarray, radius: float, points: int = 200_001) -
     best = np.inf
     real = bool(np.all(M.imag == 0))
     if real or k == 2:
+        determinant = _exact_det2(M) if k == 2 else 0j
         for solved in range(k):
             others = [i for i in range(k) if i != solved]
             G = np.stack(np.meshgrid(*([grid] * (k - 1)), indexing="ij"), axis=-1)
             G = G.reshape(-1, k - 1)
 
             def affine(values: np.ndarray, others=others, solved=solved):
+                if k == 2:
+                    # f = (1 - m_oo t) + x (-m_ss + det(M) t), det M exact (rounded once)
+                    o, t = others[0], values[:, 0]
+                    return 1 - M[o, o] * t, -M[solved, solved] + determinant * t
                 D = np.zeros((len(values), k))
                 D[:, others] = values
                 A = det(D)
                 D[:, solved] = radius
                 return A, (det(D) - A) / radius
+
+            def imaginary(values: np.ndarray, A: np.ndarray, B: np.ndarray, solved=solved):
+                """Im(A conj(B)), whose zeros give real x = -A / B; for k = 2 from its
+                coefficients in t computed in rational arithmetic: det M and Im(m_oo
+                conj(m_ss)) cancel at the rounding level of the entries for a nilpotent M,
+                where the product of the rounded A and B is noise."""
+                if k != 2:
+                    return np.imag(A * np.conj(B))
+                h0, h1, h2 = _pair_imaginary_coefficients(M, solved)
+                t = values[:, 0]
+                return (h2 * t + h1) * t + h0
 
             A, B = affine(G)
             if real:
@@ -395,15 +414,16 @@ def real_scalar_reference(M: np.ndarray, radius: float, points: int = 200_001) -
                 pts = np.zeros((len(G), k))
                 pts[:, others], pts[:, solved] = G, x
             else:
-                h = np.imag(A * np.conj(B))
+                h = imaginary(G, A, B)
                 change = np.flatnonzero(np.sign(h[:-1]) != np.sign(h[1:]))
                 lo, hi, h_lo = G[change, 0].copy(), G[change + 1, 0].copy(), h[change]
                 for _ in range(60):
                     mid = 0.5 * (lo + hi)
                     Am, Bm = affine(mid[:, None])
-                    same = np.sign(np.imag(Am * np.conj(Bm))) == np.sign(h_lo)
+                    h_mid = imaginary(mid[:, None], Am, Bm)
+                    same = np.sign(h_mid) == np.sign(h_lo)
                     lo, hi = np.where(same, mid, lo), np.where(same, hi, mid)
-                    h_lo = np.where(same, np.imag(Am * np.conj(Bm)), h_lo)
+                    h_lo = np.where(same, h_mid, h_lo)
                 Am, Bm = affine(lo[:, None])
                 pts = np.zeros((len(lo), k))
                 with np.errstate(all="ignore"):
@@ -442,6 +462,32 @@ def real_scalar_reference(M: np.ndarray, radius: float, points: int = 200_001) -
                     norm = np.where(usable & exact & np.isfinite(norm), norm, np.inf)
                     best = min(best, float(norm.min()))
     return 0.0 if not np.isfinite(best) else 1.0 / best
+
+
+def _exact_entries(M: np.ndarray) -> list[list[tuple[Fraction, Fraction]]]:
+    return [[(Fraction(float(v.real)), Fraction(float(v.imag))) for v in row] for row in M]
+
+
+def _exact_det2(M: np.ndarray) -> complex:
+    """det M of a 2 x 2 M in rational arithmetic, rounded once."""
+    (p, q), (r, t) = _exact_entries(M)
+    re = p[0] * t[0] - p[1] * t[1] - (q[0] * r[0] - q[1] * r[1])
+    im = p[0] * t[1] + p[1] * t[0] - (q[0] * r[1] + q[1] * r[0])
+    return complex(float(re), float(im))
+
+
+def _pair_imaginary_coefficients(M: np.ndarray, solved: int) -> tuple[float, float, float]:
+    """h0, h1, h2 of Im(A conj(B)) = h0 + h1 t + h2 t^2 for A = 1 - m_oo t, B = -m_ss + c t
+    (c = det M, o the other index), each computed in rational arithmetic and rounded once."""
+    (p, q), (r, t) = _exact_entries(M)
+    c_re = p[0] * t[0] - p[1] * t[1] - (q[0] * r[0] - q[1] * r[1])
+    c_im = p[0] * t[1] + p[1] * t[0] - (q[0] * r[1] + q[1] * r[0])
+    ss, oo = (p, t) if solved == 0 else (t, p)
+    # A conj(B) = (1 - oo t)(-conj(ss) + conj(c) t)
+    h0 = ss[1]
+    h1 = -c_im + (oo[1] * ss[0] - oo[0] * ss[1])
+    h2 = -(oo[1] * c_re - oo[0] * c_im)
+    return float(h0), float(h1), float(h2)
 
 
 def random_delta(s, rng: np.random.Generator, size: float = 1.0) -> np.ndarray:

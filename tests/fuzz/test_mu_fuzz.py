@@ -44,6 +44,8 @@ def _check_exact(M: np.ndarray, b, structure) -> None:
             blk.kind == "real" and blk.size == 1 for blk in structure.blocks
         ):
             _check_exact_real(M, b, structure)
+        elif len(structure.blocks) == 2 and all(blk.kind == "real" for blk in structure.blocks):
+            _check_exact_pair(M, b, blocks_of(structure))
         else:  # only a zero pattern with no cycle is exact here
             assert b.upper == 0
             _check_zero(M, b, structure)
@@ -71,12 +73,28 @@ def _check_exact_real(M: np.ndarray, b, structure) -> None:
     assert all(blk.kind == "real" and blk.size == 1 for blk in structure.blocks)
     assert b.lower <= b.upper <= b.lower / (1 - 1e-5) * (1 + 1e-12)
     k = len(structure.blocks)
-    scale = np.max(np.abs(M))
+    # a power of two: M / scale is exact (at the rounding level of a nilpotent M's det M, a
+    # rounded M / ||M|| has another mu)
+    scale = 2.0 ** np.frexp(np.max(np.abs(M)))[1]
     Mu = (M / scale).astype(complex)
     radius = 1.5 * scale / b.lower if b.lower > 0 else 1e3 / np.linalg.norm(Mu)
     points = 801 if (k == 3 and np.all(Mu.imag == 0)) else 20_001
     reference = mu_classes.real_scalar_reference(Mu, radius, points)
     assert b.upper / scale >= reference * (1 - 1e-9)
+
+
+def blocks_of(structure) -> list[list[int]]:
+    return [[-blk.rows, 0] for blk in structure.blocks]
+
+
+def _check_exact_pair(M: np.ndarray, b, blocks: list[list[int]]) -> None:
+    # Two real parameters (flexsat.robust.realpair): mu proved by a square free of zeros
+    # below the perturbation found (checked by _check_lower), so never above a D-G bound, and
+    # upper = lower / (1 - margin) unless mu = 0 (or the square's bound where no zero is found)
+    dg = mu(M, blocks, eigenvalues=False)
+    assert b.upper <= dg.upper * (1 + 1e-9)
+    if b.lower > 0:
+        assert b.upper <= b.lower / (1 - 1e-5) * (1 + 1e-12)
 
 
 def _check_upper(M: np.ndarray, b, structure) -> None:

@@ -15,6 +15,7 @@ Random and degenerate cases: complex Gaussian, real, purely imaginary, rank one,
 from __future__ import annotations
 
 import sys
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -22,11 +23,12 @@ import pytest
 
 from flexsat.robust import mu
 from flexsat.robust.realmu import _no_zero_in_cube as no_zero_in_cube
-from flexsat.robust.realmu import coefficients, magnitudes, real_scalar_mu
+from flexsat.robust.realmu import coefficients, magnitudes, real_scalar_mu, two_scalars_exact
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 import mu_classes
 
+NILPOTENT = Path(__file__).parents[1] / "data" / "mu" / "two_real_scalars_nilpotent.npz"
 TOL = 1e-4  # mu's default: the exact path's upper bound is at most lower / (1 - TOL / 10)
 
 
@@ -149,3 +151,70 @@ def test_box_proof_refuses_a_cube_that_holds_a_zero():
     # the cube through the zero found, and slightly larger: no proof can exist
     assert not np.any(no_zero_in_cube(coef, mag, r * 1.001, 3))
     assert np.all(no_zero_in_cube(coef, mag, r * 0.999, 3))
+
+
+def _rational_f(M: np.ndarray, x: float, y: float) -> tuple[Fraction, Fraction, Fraction]:
+    """det(I - M diag(x, y)) at the point (x, y) in exact rational arithmetic (real part,
+    imaginary part), and the sum of its terms' moduli squared's scale (for a relative test)."""
+    (a, b), (c, d) = [[(Fraction(v.real), Fraction(v.imag)) for v in row] for row in M]
+    X, Y = Fraction(x), Fraction(y)
+    one_minus_ax = (1 - a[0] * X, -a[1] * X)
+    one_minus_dy = (1 - d[0] * Y, -d[1] * Y)
+    bx = (b[0] * Y, b[1] * Y)  # m12 y
+    cx = (c[0] * X, c[1] * X)  # m21 x
+    re = one_minus_ax[0] * one_minus_dy[0] - one_minus_ax[1] * one_minus_dy[1]
+    im = one_minus_ax[0] * one_minus_dy[1] + one_minus_ax[1] * one_minus_dy[0]
+    re -= bx[0] * cx[0] - bx[1] * cx[1]
+    im -= bx[0] * cx[1] + bx[1] * cx[0]
+    size = (abs(a[0]) + abs(a[1])) * abs(X) + (abs(d[0]) + abs(d[1])) * abs(Y) + 1
+    return re, im, size
+
+
+def test_two_real_scalars_in_rational_arithmetic_agree_with_the_float_proof():
+    """two_scalars_exact against the floating-point path (candidates and box proof: an
+    independent method) where that path settles mu, over every kind of _cases, and its zero is
+    one in exact arithmetic: f at the rounded point within 1e-12 of its terms."""
+    rng = np.random.default_rng(20261225)
+    compared = 0
+    for _ in range(8):
+        for kind, M in _cases(2, rng):
+            value, xy, handled = two_scalars_exact(M[None])
+            up, low, _, settled, _ = real_scalar_mu(M[None] / np.linalg.norm(M), (1e-9, 1e-5))
+            if kind == "real":
+                assert not handled[0]  # a curve of zeros: left to the float path
+                continue
+            assert handled[0], kind
+            if settled[0]:
+                compared += 1
+                size = np.linalg.norm(M)
+                assert low[0] * size * (1 - 1e-12) <= value[0] <= up[0] * size * (1 + 1e-12), kind
+            if value[0] > 0:
+                re, im, size = _rational_f(M, *xy[0])
+                assert max(abs(re), abs(im)) <= Fraction(1, 10**12) * size, kind
+                assert max(abs(xy[0])) * value[0] == pytest.approx(1.0, rel=1e-15)
+    assert compared >= 40
+
+
+def test_two_real_scalars_are_exact_where_det_m_is_at_the_rounding_level():
+    """Nilpotent 2 x 2 matrices of issue 11's class generator (benchmarks/mu_classes.py, class
+    "real", seed 17 case 76 and seed 25 case 12) whose det M, ~1e-19, is at the rounding level
+    of its entries' products: mu ~ 5e-8 ||M||_F. Before the rational path the floating-point
+    proof failed and the D-G certificate ended at its double-precision floor (1.9e-7 and
+    1.7e-7, 60x above mu). Reference values: mpmath 1.3 at 60 digits, eliminating y from
+    Re f = Im f = 0 (3.072398608e-9, 2.60066802e-9). AB13MD's bound on the second,
+    1.97e-10, is below mu: its certificate, checked in double precision only, is wrong."""
+    cases = np.load(NILPOTENT)
+    for key, want in (("seed17_case76", 3.072398608e-9), ("seed25_case12", 2.60066802e-9)):
+        M = cases[key]
+        b = mu(M, [[-1, 0], [-1, 0]])
+        assert bool(b.exact), key
+        assert b.lower <= b.upper <= b.lower * (1 + 1e-14), key
+        assert b.upper == pytest.approx(want, rel=1e-9), key
+        # the perturbation is a zero of f in exact arithmetic
+        x, y = np.diag(b.perturbation).real
+        re, im, size = _rational_f(M, x, y)
+        assert max(abs(re), abs(im)) <= Fraction(1, 10**12) * size, key
+        # scaled by a power of two (exact): mu scales exactly with it
+        for k in (-600, 600):
+            scaled = mu(M * 2.0**k, [[-1, 0], [-1, 0]])
+            assert scaled.upper == pytest.approx(b.upper * 2.0**k, rel=1e-14), (key, k)

@@ -86,7 +86,7 @@ from flexsat.robust.newton import (
     pair_combination,
     top_pair,
 )
-from flexsat.robust.realmu import real_scalar_mu
+from flexsat.robust.realmu import real_scalar_mu, two_scalars_exact
 from flexsat.robust.realpair import MAX_SIZE as _PAIR_MAX_SIZE
 from flexsat.robust.realpair import NEGLIGIBLE as _PAIR_NEGLIGIBLE
 from flexsat.robust.realpair import real_pair_mu
@@ -448,6 +448,11 @@ def mu(
             margins = (_REAL_MARGIN, _REAL_LOOSE * float(tol))
             if _few_real_scalars(structure):
                 up, low, found, settled, _ = real_scalar_mu(Ms[rows], margins)
+                if N == 2:
+                    # two real scalars: what the floating-point proof leaves (a nilpotent
+                    # M, det M at the rounding level of its entries), in rational arithmetic
+                    # on M's own entries (exact, unlike M / scale)
+                    _two_scalars_rational(Mp[rows], scale[rows], up, low, found, settled)
             else:
                 up, low, found, settled, _ = real_pair_mu(Ms[rows], sizes, margins)
         upper[rows], lower[rows], exact[rows] = up, low, settled
@@ -726,6 +731,32 @@ def _check_options(tol: object, max_iterations: object, scalings: object) -> Non
         raise ValueError(f"max_iterations = {max_iterations!r}: must be >= 1")
     if scalings not in ("full", "diagonal"):
         raise ValueError(f"scalings = {scalings!r}: must be 'full' or 'diagonal'")
+
+
+def _two_scalars_rational(
+    M: np.ndarray,
+    scale: np.ndarray,
+    upper: np.ndarray,
+    lower: np.ndarray,
+    delta: np.ndarray,
+    settled: np.ndarray,
+) -> None:
+    """mu by :func:`flexsat.robust.realmu.two_scalars_exact` on the rows of M (S, 2, 2), as the
+    caller gave them, not ``settled``: bounds in the unit-norm coordinates (divided by
+    ``scale``) widened by 8 eps, which covers the roundings to and from them, and the
+    perturbation (x, y) times the scale (in place)."""
+    rows = np.flatnonzero(~settled)
+    if rows.size == 0:
+        return
+    value, xy, handled = two_scalars_exact(M[rows])
+    rows, value, xy = rows[handled], value[handled], xy[handled]
+    s = scale[rows]
+    eps = np.finfo(float).eps
+    upper[rows] = value / s * (1 + 8 * eps)
+    lower[rows] = value / s * (1 - 8 * eps)
+    with np.errstate(over="ignore"):
+        delta[rows] = np.where((value > 0)[:, None], xy * s[:, None], 0.0)
+    settled[rows] = True
 
 
 def _scale(M: np.ndarray) -> np.ndarray:

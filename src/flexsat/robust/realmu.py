@@ -53,9 +53,11 @@ the matrix is left unsettled (``mu`` gives it to the D-G solver).
 
 from __future__ import annotations
 
+import decimal
 import functools
 import itertools
 from collections.abc import Callable
+from fractions import Fraction
 
 import numpy as np
 
@@ -66,6 +68,7 @@ __all__ = [
     "over_budget",
     "prove_at_margins",
     "real_scalar_mu",
+    "two_scalars_exact",
 ]
 
 # a candidate zero is kept when |f| <= _VERIFY times the sum of its terms' moduli
@@ -81,6 +84,11 @@ _BOXES = 4096
 _FRONTIER = 1 << 18
 _ROUNDING = 64.0
 _STEPS = np.array([-1.0, 0.0, 1.0])
+# two_scalars_exact: the decimal digits of its one irrational step (a square root), doubled
+# until two precisions agree to _AGREE relative, at most _MOST_DIGITS
+_DIGITS = 60
+_MOST_DIGITS = 1000
+_AGREE = Fraction(1, 10**30)
 
 
 def real_scalar_mu(
@@ -609,3 +617,183 @@ def _hull_excludes_zero(z: np.ndarray, err: np.ndarray) -> np.ndarray:
         along = np.real(zr * np.exp(-1j * theta)[:, None])
         out[rest] = np.min(along, axis=1) > err[rest]
     return out
+
+
+def two_scalars_exact(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """mu of matrices M (S, 2, 2) for two real scalar blocks, in rational arithmetic.
+
+    The entries of M are binary fractions, so f(x, y) = det(I - M diag(x, y)) = 1 + a x + b y
+    + c x y (a = -m11, b = -m22, c = det M) has exact rational coefficients, however M is
+    scaled and however much det M cancels (a nilpotent M: det M at the rounding level of its
+    entries, where any floating-point bound is noise). Where f is not real up to a constant
+    phase, its real zeros are isolated: from Im f = 0, y = -a_i x / (b_i + c_i x), and Re f
+    times (b_i + c_i x) is the quadratic q(x) = q2 x^2 + q1 x + q0, q2 = a_r c_i - c_r a_i,
+    q1 = c_i + a_r b_i - b_r a_i, q0 = b_i (the one x with b_i + c_i x = 0 is taken on its
+    own). mu = 1 / min max(|x|, |y|) over the zeros (0 where there are none), every step exact
+    but the square root of q's discriminant, evaluated in decimal arithmetic at a precision
+    doubled until two agree to 1e-30.
+
+    Parameters
+    ----------
+    M : ndarray, shape (S, 2, 2)
+        The matrices, at any scale (finite).
+
+    Returns
+    -------
+    mu : ndarray, shape (S,)
+        mu rounded to the nearest double (nan where not ``handled``).
+    xy : ndarray, shape (S, 2)
+        The real perturbation (x, y) of least norm max(|x|, |y|) = 1 / mu with det(I - M
+        diag(x, y)) = 0, each entry rounded to the nearest double (zero where mu = 0).
+    handled : ndarray of bool, shape (S,)
+        False where f is real up to a phase (a curve of zeros, left to the other methods) or the
+        precision limit was reached.
+
+    Examples
+    --------
+    M = [[j, 1], [-1, 1]]: f = 1 - j x - y + (1 + j) x y, Im f = x (y - 1), and the one real
+    zero is (0, 1), so mu = 1; and a nilpotent M whose determinant, 2^-51 j, is far below the
+    rounding of its entries' products in floating point:
+
+    >>> import numpy as np
+    >>> from flexsat.robust.realmu import two_scalars_exact
+    >>> mu, xy, ok = two_scalars_exact(np.array([[[1j, 1], [-1, 1]]]))
+    >>> float(mu[0]), xy[0].tolist(), bool(ok[0])
+    (1.0, [0.0, 1.0], True)
+    >>> e = 2.0**-52
+    >>> M = np.array([[[1 + 1j, 1], [-(1 + 1j) ** 2 * (1 + e), -1 - 1j]]])
+    >>> mu, xy, ok = two_scalars_exact(M)
+    >>> bool(ok[0]), bool(0 < mu[0] < 1e-7)
+    (True, True)
+    """
+    M = np.asarray(M)
+    if M.ndim != 3 or M.shape[1:] != (2, 2):
+        raise ValueError(f"two_scalars_exact: M of shape {M.shape}, must be (S, 2, 2)")
+    S = M.shape[0]
+    mu = np.full(S, np.nan)
+    xy = np.zeros((S, 2))
+    handled = np.zeros(S, dtype=bool)
+    for s in range(S):
+        found = _two_scalars_one(M[s])
+        if found is not None:
+            mu[s], xy[s], handled[s] = found[0], found[1], True
+    return mu, xy, handled
+
+
+def _exact(z: complex) -> tuple[Fraction, Fraction]:
+    return Fraction(float(z.real)), Fraction(float(z.imag))
+
+
+def _two_scalars_one(M: np.ndarray) -> tuple[float, tuple[float, float]] | None:
+    """:func:`two_scalars_exact` of one matrix: (mu, (x, y)), or None."""
+    (p, q), (r, t) = [[_exact(complex(v)) for v in row] for row in M]
+    ar, ai = -p[0], -p[1]
+    br, bi = -t[0], -t[1]
+    # c = m11 m22 - m12 m21
+    cr = p[0] * t[0] - p[1] * t[1] - (q[0] * r[0] - q[1] * r[1])
+    ci = p[0] * t[1] + p[1] * t[0] - (q[0] * r[1] + q[1] * r[0])
+    if ai == 0 and bi == 0 and ci == 0:
+        return None  # f real: a curve of zeros
+    points: list[tuple[Fraction, Fraction]] = []  # rational zeros
+    roots: list[tuple[Fraction, Fraction, Fraction, int]] = []  # irrational x: (q2, q1, disc, sign)
+    special = -bi / ci if ci != 0 else None
+    if ci == 0 and bi == 0:
+        # Im f = a_i x: x = 0, then Re f = 1 + b_r y
+        if br != 0:
+            points.append((Fraction(0), -1 / br))
+    else:
+        q2 = ar * ci - cr * ai
+        q1 = ci + ar * bi - br * ai
+        q0 = bi
+        if q2 == 0 and q1 == 0 and q0 == 0:
+            return None  # Re f and Im f share a factor: a curve of zeros
+        rational: list[Fraction] = []
+        if q2 == 0:
+            if q1 != 0:
+                rational.append(-q0 / q1)
+        else:
+            disc = q1 * q1 - 4 * q2 * q0
+            if disc == 0:
+                rational.append(-q1 / (2 * q2))
+            elif disc > 0:
+                root = _rational_sqrt(disc)
+                if root is not None:
+                    rational += [(-q1 + root) / (2 * q2), (-q1 - root) / (2 * q2)]
+                else:
+                    roots += [(q2, q1, disc, 1), (q2, q1, disc, -1)]
+        for x in rational:
+            if x == special:
+                continue
+            points.append((x, -ai * x / (bi + ci * x)))
+        if special is not None and ai * special == 0:
+            # b_i + c_i x = 0 and Im f = 0 for every y: Re f = 1 + a_r x + (b_r + c_r x) y
+            slope, value = br + cr * special, 1 + ar * special
+            if slope != 0:
+                points.append((special, -value / slope))
+            elif value == 0:
+                points.append((special, Fraction(0)))  # a line of zeros, y = 0 on it
+    best: Fraction | None = None
+    point = (0.0, 0.0)
+    for x, y in points:
+        norm = max(abs(x), abs(y))
+        if norm > 0 and (best is None or norm < best):
+            best, point = norm, (float(x), float(y))
+    for q2, q1, disc, sign in roots:
+        found = _irrational_zero(q2, q1, disc, sign, (ar, ai, br, bi, cr, ci))
+        if found is None:
+            return None
+        norm, x, y = found
+        if norm > 0 and (best is None or norm < best):
+            best, point = norm, (x, y)
+    if best is None:
+        return 0.0, (0.0, 0.0)
+    return float(1 / best), point
+
+
+def _rational_sqrt(v: Fraction) -> Fraction | None:
+    """The square root of v > 0 where it is rational, else None."""
+    import math
+
+    n, d = math.isqrt(v.numerator), math.isqrt(v.denominator)
+    if n * n == v.numerator and d * d == v.denominator:
+        return Fraction(n, d)
+    return None
+
+
+def _irrational_zero(
+    q2: Fraction, q1: Fraction, disc: Fraction, sign: int, c: tuple[Fraction, ...]
+) -> tuple[Fraction, float, float] | None:
+    """The zero at x = (-q1 + sign sqrt(disc)) / (2 q2) (irrational): (its norm to about 1e-30
+    relative, as a fraction, x, y), the precision doubled until two agree; None past the
+    limit."""
+    ar, ai, br, bi, cr, ci = c
+    last = None
+    digits = _DIGITS
+    while digits <= _MOST_DIGITS:
+        with decimal.localcontext() as ctx:
+            ctx.prec = digits
+
+            def dec(v: Fraction) -> decimal.Decimal:
+                return decimal.Decimal(v.numerator) / decimal.Decimal(v.denominator)
+
+            root = dec(disc).sqrt()
+            # the root without cancellation: the larger one in modulus first, the other from
+            # the product of the roots q0 / q2
+            lead = -dec(q1) - (root if q1 >= 0 else -root)
+            big = lead / (2 * dec(q2))
+            # (lead != 0: q1 = 0 and disc = 0 is the rational double root)
+            x = big if (sign > 0) == (q1 < 0) else (2 * dec(bi)) / lead
+            # y from Im f (denominator b_i + c_i x) or Re f (b_r + c_r x), the larger one
+            im_den = dec(bi) + dec(ci) * x
+            re_den = dec(br) + dec(cr) * x
+            if abs(im_den) >= abs(re_den):
+                y = -dec(ai) * x / im_den
+            else:
+                y = -(1 + dec(ar) * x) / re_den
+            norm = max(abs(x), abs(y))
+            now = Fraction(norm)
+        if last is not None and abs(now - last) <= _AGREE * abs(now):
+            return now, float(x), float(y)
+        last = now
+        digits *= 2
+    return None
