@@ -819,7 +819,9 @@ def _bounds(
     # one: the full Hermitian layout's stages are sensitive to their start, and the repeated
     # class stack's bounds moved by -1.8e-3 to +7.5e-3 with them)
     extensions = _COARSE_EXTENSIONS if basis.diagonal else _EXTENSIONS
-    frame = _warm_start(Ms, first, osborne, _decrement(tol), min(steps, _COARSE_STEPS), extensions)
+    frame, start_eig = _warm_start(
+        Ms, first, osborne, candidates[1][2], _decrement(tol), min(steps, _COARSE_STEPS), extensions
+    )
     # (the first stage takes every row: the bound there is set by it)
     bound = np.full(S, np.inf)
     trusted = np.zeros(S, dtype=bool)
@@ -947,11 +949,15 @@ def _bounds(
             stopped[take[proof[done] <= cap[take]]] = True
         return ~done
 
-    def solve(layout: Scalings, rows: np.ndarray, start: Frame) -> None:
+    def solve(
+        layout: Scalings, rows: np.ndarray, start: Frame, start_eig: Eigen | None = None
+    ) -> None:
         """Newton's method, then the kink stage where needed, on some rows from ``start``
-        (their frame), keeping what improves on the current bound."""
+        (their frame; ``start_eig``: the eigen-decomposition there, if known), keeping what
+        improves on the current bound."""
         keep = ~stopped[rows]
         rows, local = rows[keep], start.take(np.flatnonzero(keep))
+        local_eig = None if start_eig is None else start_eig.take(np.flatnonzero(keep))
         for stage in (_newton_stage, _cluster_stage):
             if stage is _cluster_stage:
                 keep = np.isin(rows, open_rows())
@@ -973,7 +979,7 @@ def _bounds(
             else:
                 kink = _KINK_FINAL if basis.diagonal else _KINK
                 found, found_bound, settled, found_eig = stage(
-                    Ms[rows], layout, local, tol, steps, kink, basis.diagonal
+                    Ms[rows], layout, local, tol, steps, kink, basis.diagonal, local_eig
                 )
             local = found
             better = found_bound <= bound[rows]
@@ -998,7 +1004,7 @@ def _bounds(
             # optimal among diagonal scalings says nothing about the full ones
             frame = frame_from(*frame.matrices(), basis)
             trusted[:] = False
-        solve(layout, np.arange(S), frame.copy())
+        solve(layout, np.arange(S), frame.copy(), start_eig if layout is first else None)
         if layout is first and not basis.diagonal:
             diagonal_frame, diagonal_bound = frame.copy(), bound.copy()
             diagonal_trusted = trusted.copy()
@@ -1149,6 +1155,7 @@ def _newton_stage(
     steps: int,
     kink: float = _KINK,
     final: bool = False,
+    eig: Eigen | None = None,
 ) -> tuple[Frame, np.ndarray, np.ndarray, Eigen]:
     """Newton's method on the bound, stopping at kinks (top two eigenvalues closer than
     ``kink`` times the top one): the point, its certified bound on mu^2, whether its optimality
@@ -1158,10 +1165,11 @@ def _newton_stage(
     the diagonal layout before full Hermitian scalings, which start from it, the test moved
     the eosat study's LQR bounds both ways, -8.9e-6 to +3.3e-6, through the full layout's
     other starts), and rows that creep stop from iteration ``_NEWTON_CREEP`` on (not
-    settled: the cluster stage takes them)."""
+    settled: the cluster stage takes them). ``eig``: the eigen-decomposition at ``start``, if
+    known."""
     creep = _NEWTON_CREEP if final else None
     result = minimise_bound(
-        Ms, basis, start, _decrement(tol), steps, kink, flat_limits=final, creep=creep
+        Ms, basis, start, _decrement(tol), steps, kink, eig=eig, flat_limits=final, creep=creep
     )
     settled = result.converged.copy()
     # where it stopped short of its own test (at a kink, or near an optimum approached only as a
@@ -1510,13 +1518,16 @@ def _warm_start(
     M: np.ndarray,
     basis: Scalings,
     osborne: Frame,
+    osborne_bound: np.ndarray,
     tol: float,
     steps: int,
     extensions: int = _EXTENSIONS,
-) -> Frame:
+) -> tuple[Frame, Eigen | None]:
     """Start for Newton's method: Osborne balancing, or for a long stack the solution on every
     ``_COARSE``-th matrix interpolated along it (``extensions``: the coarse solve's step
-    extensions, :func:`flexsat.robust.newton.minimise_bound`'s).
+    extensions, :func:`flexsat.robust.newton.minimise_bound`'s), on the matrices where that is
+    below the bound at the balancing, ``osborne_bound`` (S,: sigma_max^2 of the balanced M);
+    and the eigen-decomposition at the start (None at the balancing: Newton's method forms it).
 
     A stack is usually a frequency response, whose optimal scalings vary smoothly from one
     matrix to the next: solving a coarse subset from the balancing start and interpolating the
@@ -1526,7 +1537,7 @@ def _warm_start(
     """
     S = M.shape[0]
     if S < 4 * _COARSE:
-        return osborne
+        return osborne, None
     coarse = np.unique(np.r_[np.arange(0, S, _COARSE), S - 1])
     first = minimise_bound(
         M[coarse], basis, osborne.take(coarse), tol, steps, _KINK, extensions=extensions
@@ -1539,16 +1550,30 @@ def _warm_start(
         y = np.concatenate([np.log(d / d[:, :1]), g], axis=1)
         full = np.stack([np.interp(where, coarse, y[:, k]) for k in range(y.shape[1])], axis=1)
         N = M.shape[-1]
-        D, G = _as_matrix(np.exp(full[:, :N]).astype(complex)), _as_matrix(full[:, N:] + 0j)
-        return frame_from(D, G, basis)
+        warm = frame_from(
+            _as_matrix(np.exp(full[:, :N]).astype(complex)), _as_matrix(full[:, N:] + 0j), basis
+        )
+    else:
 
-    def along(X: np.ndarray) -> np.ndarray:
-        flat = X.reshape(len(coarse), -1)
-        parts = [np.interp(where, coarse, flat[:, k].real) for k in range(flat.shape[1])]
-        parts_i = [np.interp(where, coarse, flat[:, k].imag) for k in range(flat.shape[1])]
-        return (np.stack(parts, 1) + 1j * np.stack(parts_i, 1)).reshape(S, *X.shape[1:])
+        def along(X: np.ndarray) -> np.ndarray:
+            flat = X.reshape(len(coarse), -1)
+            parts = [np.interp(where, coarse, flat[:, k].real) for k in range(flat.shape[1])]
+            parts_i = [np.interp(where, coarse, flat[:, k].imag) for k in range(flat.shape[1])]
+            return (np.stack(parts, 1) + 1j * np.stack(parts_i, 1)).reshape(S, *X.shape[1:])
 
-    return frame_from(along(D), along(G), basis)
+        warm = frame_from(along(D), along(G), basis)
+    # where the interpolation is worse than the balancing itself (across a resonance the
+    # scalings do not vary smoothly), the balancing is the start: from the interpolated one
+    # Newton's method can stall at a kink far above the optimum (eosat's robust-performance
+    # stack, N = 21 with three repeated real scalars: 0.171450 at its peak against AB13MD's
+    # 0.171254, and 0.110 against 0.0875 below it; from the balancing 0.171252 and 0.0839)
+    with np.errstate(all="ignore"):
+        eig = evaluate(M, warm)
+        rows = np.flatnonzero(~(eig.lam[:, -1] <= osborne_bound))
+        if rows.size:
+            warm.put(rows, osborne.take(rows))
+            eig.put(rows, evaluate(M[rows], osborne.take(rows)))
+    return warm, eig
 
 
 def _composed(at: Frame, D: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
