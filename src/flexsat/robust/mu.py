@@ -763,8 +763,8 @@ def _bounds(
     identity = np.broadcast_to(np.eye(N, dtype=complex), Ms.shape).copy()
     osborne = _frame_of_block_scalings(d_osborne, basis)
     candidates = [
-        (identity, np.zeros_like(Ms), _largest_gram(Ms)),
-        (*_normalised(*osborne.matrices()), _largest_gram(balanced(Ms, osborne))),
+        (identity, np.zeros_like(Ms), _GramClaim(Ms)),
+        (*_normalised(*osborne.matrices()), _GramClaim(balanced(Ms, osborne))),
     ]
 
     def add_candidate(
@@ -1078,10 +1078,13 @@ def _bounds(
         # are small, as for the method itself: on a drive angle repeated 8 times the full
         # solve's rows are seldom proved, and the second solve doubled the CPU time of its
         # robustness study (no bound moved).
-        claimed = np.sqrt(np.maximum(np.min([c for _, _, c in candidates], axis=0), 0.0))
+        # (the claims of those rows only: the lazy ones are formed where asked)
+        open_ = np.flatnonzero(~trusted & ~stopped & ~diagonal_trusted)
+        claims = np.min([_claims(c, open_) for _, _, c in candidates], axis=0, initial=np.inf)
+        claimed = np.sqrt(np.maximum(claims, 0.0))
         with np.errstate(invalid="ignore"):
-            wide = ~(claimed - lower <= tol * claimed)
-        unproved = np.flatnonzero(wide & ~trusted & ~stopped & ~diagonal_trusted)
+            wide = ~(claimed - lower[open_] <= tol * claimed)
+        unproved = open_[wide]
         if unproved.size:
             (up_d, low_d, delta_d, D_d, G_d), stopped_d = _bounds(
                 Ms[unproved], first, tol, max_iterations, None if limit is None else limit[unproved]
@@ -1350,7 +1353,8 @@ def _escape(
     complex 2, real 3), diagonal scalings, ended at 115.3 in it, 2.5 times AB13MD's 45.70;
     32.38 now.
     """
-    claims = np.array([np.where(np.isfinite(c[rows]), c[rows], np.inf) for _, _, c in candidates])
+    claims = np.array([_claims(c, rows) for _, _, c in candidates])
+    claims = np.where(np.isfinite(claims), claims, np.inf)
     pick = np.argmin(claims, axis=0)
     D0, G0 = np.empty((2, rows.size, *M.shape[1:]), complex)
     for c in np.unique(pick):
@@ -1443,6 +1447,60 @@ def _largest_gram(M: np.ndarray) -> np.ndarray:
     """sigma_max(M)^2 for a stack (S, N, N): the top eigenvalue of M^H M."""
     gram = np.conj(np.swapaxes(M, -1, -2)) @ M
     return np.linalg.eigvalsh(hermitian(gram))[:, -1]
+
+
+# Rayleigh quotients of M^H M after this many power steps from a fixed vector: the floor of
+# sigma_max(M)^2 that lets most rows skip the eigenvalue (see _GramClaim)
+_FLOOR_STEPS = 3
+# the floor's allowance for the rounding of the eigenvalue it stands for, relative to
+# tr(M^H M) >= sigma_max(M)^2 (eigvalsh's error is a few eps of it)
+_FLOOR_ROOM = 1e-12
+
+
+class _GramClaim:
+    """The claim sigma_max(M)^2 of a candidate with D = I in M's coordinates (for the balanced
+    M of the Osborne candidate, the Osborne D), formed lazily: ``_best_certified`` needs it only
+    where it could beat the other candidates' certified bounds, which a cheap floor (a Rayleigh
+    quotient of M^H M, less an allowance for the eigenvalue's rounding) rules out on most rows
+    (on today's and the mixed stack, all but a few of 1,000 rows each: two ``eigvalsh`` of
+    the whole stack saved).
+
+    Indexing (``claim[rows]``) forms the missing values of those rows: each row's is
+    :func:`_largest_gram`'s to the last bit (LAPACK works matrix by matrix), whichever rows are
+    formed together.
+    """
+
+    def __init__(self, M: np.ndarray) -> None:
+        self.M = M
+        self.values = np.full(M.shape[0], np.nan)
+        self.formed = np.zeros(M.shape[0], dtype=bool)
+
+    def __getitem__(self, rows: np.ndarray | slice) -> np.ndarray:
+        rows = np.arange(self.M.shape[0])[rows]
+        missing = rows[~self.formed[rows]]
+        if missing.size:
+            self.values[missing] = _largest_gram(self.M[missing])
+            self.formed[missing] = True
+        return self.values[rows]
+
+    def floor(self) -> np.ndarray:
+        """A value (S,) below the claim of every row (the eigenvalue as LAPACK computes it)."""
+        M = self.M
+        gram = np.conj(np.swapaxes(M, -1, -2)) @ M
+        v = np.ones(M.shape[:2], complex)
+        with np.errstate(all="ignore"):
+            for _ in range(_FLOOR_STEPS):
+                v = np.einsum("sij,sj->si", gram, v)
+                v /= vector_norm(v, 1, keepdims=True)
+            rq = np.real(np.einsum("si,si->s", np.conj(v), np.einsum("sij,sj->si", gram, v)))
+            trace = np.real(np.einsum("sii->s", gram))
+            floor = rq - _FLOOR_ROOM * trace
+        return np.where(np.isfinite(floor), floor, -np.inf)
+
+
+def _claims(claim: np.ndarray | _GramClaim, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
+    """A candidate's claims of some rows (formed where lazy)."""
+    return claim[rows]
 
 
 def _off_diagonal(X: np.ndarray) -> np.ndarray:
@@ -1604,7 +1662,7 @@ def _certify(M: np.ndarray, D: np.ndarray, G: np.ndarray, claimed: np.ndarray) -
 
 
 def _best_certified(
-    M: np.ndarray, candidates: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    M: np.ndarray, candidates: list[tuple[np.ndarray, np.ndarray, np.ndarray | _GramClaim]]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The smallest bound among the candidates (D, G, the bound on mu^2 their solver claims),
     each re-checked against its own certificate (:func:`_certify`). Returns upper (S,), D, G
@@ -1612,32 +1670,54 @@ def _best_certified(
 
     A certified value is never below its claim, so the candidates are checked in the order of
     their claims, each row until no unchecked claim is below its best certified value: usually
-    one check per row.
+    one check per row. The smallest certified value does not depend on that order (a candidate
+    skipped has a claim, hence a certified value, at or above the best), so the lazy claims
+    (:class:`_GramClaim`) are checked after the others, and formed only on the rows where
+    their floor is below the best certified value by then.
     """
     S = M.shape[0]
-    # a claim below zero (the LMI holds with room at t = 0) proves mu = 0 if it certifies
-    claims = np.array(
-        [np.where(np.isfinite(c), np.maximum(c, 0.0), np.inf) for _, _, c in candidates]
-    )
-    order = np.argsort(claims, axis=0, kind="stable")
     best = np.full(S, np.inf)
     which = np.zeros(S, dtype=int)
     every = np.arange(S)
-    # the Hermitian parts: the certificate is checked with them (A's Hermitian part is the one
-    # of G's Hermitian part), and they are what is returned (a solver's G may carry rounding);
-    # formed on the rows checked and returned only (entry by entry, the same numbers)
-    for rank in range(len(candidates)):
-        pick = order[rank]
-        claim = claims[pick, every]
-        rows = np.flatnonzero(np.isfinite(claim) & (claim < best))
-        if rows.size == 0:
-            break
-        for c in np.unique(pick[rows]):
-            r = rows[pick[rows] == c]
-            D, G, _ = candidates[c]
-            value = _certify(M[r], hermitian(D[r]), hermitian(G[r]), claim[r])
-            take = value < best[r]
-            best[r[take]], which[r[take]] = value[take], c
+
+    def check(indices: list[int], claims: np.ndarray) -> None:
+        """Certify the candidates ``indices`` (their claims (len(indices), S), inf where not
+        to be checked) in the order of their claims, row by row, into best and which."""
+        order = np.argsort(claims, axis=0, kind="stable")
+        # the Hermitian parts: the certificate is checked with them (A's Hermitian part is the
+        # one of G's Hermitian part), and they are what is returned (a solver's G may carry
+        # rounding); formed on the rows checked and returned only (entry by entry, the same
+        # numbers)
+        for rank in range(len(indices)):
+            pick = order[rank]
+            claim = claims[pick, every]
+            rows = np.flatnonzero(np.isfinite(claim) & (claim < best))
+            if rows.size == 0:
+                break
+            for k in np.unique(pick[rows]):
+                r = rows[pick[rows] == k]
+                c = indices[k]
+                D, G, _ = candidates[c]
+                value = _certify(M[r], hermitian(D[r]), hermitian(G[r]), claim[r])
+                take = value < best[r]
+                best[r[take]], which[r[take]] = value[take], c
+
+    # a claim below zero (the LMI holds with room at t = 0) proves mu = 0 if it certifies
+    def usable(c: np.ndarray) -> np.ndarray:
+        return np.where(np.isfinite(c), np.maximum(c, 0.0), np.inf)
+
+    lazy = [i for i, (_, _, c) in enumerate(candidates) if isinstance(c, _GramClaim)]
+    eager = [i for i in range(len(candidates)) if i not in lazy]
+    if eager:
+        check(eager, np.array([usable(candidates[i][2]) for i in eager]))
+    if lazy:
+        claims = np.full((len(lazy), S), np.inf)
+        for k, i in enumerate(lazy):
+            claim = candidates[i][2]
+            with np.errstate(invalid="ignore"):
+                rows = np.flatnonzero(~(claim.floor() >= best))
+            claims[k, rows] = usable(claim[rows])
+        check(lazy, claims)
     best_D, best_G = np.zeros_like(M), np.zeros_like(M)
     for c, (D, G, _) in enumerate(candidates):
         rows = np.flatnonzero(which == c)
