@@ -921,14 +921,19 @@ def _bounds(
         (their frame), keeping what improves on the current bound."""
         keep = ~stopped[rows]
         rows, local = rows[keep], start.take(np.flatnonzero(keep))
+        # the decomposition at ``local`` where known (the Newton stage's, handed to the
+        # cluster stage: the same evaluation, row by row, that it would form again)
+        local_eig = None
         for stage in (_newton_stage, _cluster_stage):
             if stage is _cluster_stage:
                 keep = np.isin(rows, open_rows())
                 keep &= ~trusted[rows] & np.isfinite(bound[rows]) & (bound[rows] > 0)
                 rows, local = rows[keep], local.take(np.flatnonzero(keep))
+                local_eig = local_eig.take(np.flatnonzero(keep))
                 if dinkelbach and not layout.diagonal and rows.size:
                     keep = by_dinkelbach(rows, local)
                     rows, local = rows[keep], local.take(np.flatnonzero(keep))
+                    local_eig = local_eig.take(np.flatnonzero(keep))
             if rows.size == 0:
                 return
             if stage is _cluster_stage:
@@ -937,14 +942,14 @@ def _bounds(
                 # repeated class stack, and the diagonal layout before them is their start)
                 meet = functools.partial(_rows_of, lower_of, rows) if basis.diagonal else None
                 found, found_bound, settled, found_eig = stage(
-                    Ms[rows], layout, local, tol, steps, meet
+                    Ms[rows], layout, local, tol, steps, meet, local_eig
                 )
             else:
                 kink = _KINK_FINAL if basis.diagonal else _KINK
                 found, found_bound, settled, found_eig = stage(
                     Ms[rows], layout, local, tol, steps, kink, basis.diagonal
                 )
-            local = found
+            local, local_eig = found, found_eig
             better = found_bound <= bound[rows]
             take = rows[better]
             frame.put(take, found.take(np.flatnonzero(better)))
@@ -1160,10 +1165,13 @@ def _cluster_stage(
     tol: float,
     steps: int,
     lower: Callable[[np.ndarray], np.ndarray] | None = None,
-) -> tuple[Frame, np.ndarray, np.ndarray, None]:
+    eig: Eigen | None = None,
+) -> tuple[Frame, np.ndarray, np.ndarray, Eigen]:
     """The bound's minimum where Newton's method stopped short of it (at a kink, or where a
-    near eigenvalue limits its steps): the point, its certified bound on mu^2 and whether it is
-    settled (proved optimal within ``tol`` by the dual test of :mod:`flexsat.robust.kinks`).
+    near eigenvalue limits its steps): the point, its certified bound on mu^2, whether it is
+    settled (proved optimal within ``tol`` by the dual test of :mod:`flexsat.robust.kinks`) and
+    the eigen-decomposition there (``evaluate`` of the point, row by row; ``eig``: the one at
+    ``frame``, where the caller has it).
 
     Rounds of sequential quadratic programming on the top pair (:func:`minimise_cluster`),
     settled where the dual test proves its point, and of Newton's method without the kink test
@@ -1183,11 +1191,13 @@ def _cluster_stage(
     """
     S = M.shape[0]
     best = frame.copy()
-    at_start = evaluate(M, frame)
+    at_start = evaluate(M, frame) if eig is None else eig
     best_bound = at_start.certified
+    # (a copy: the rows' decompositions are written in place as their points improve)
+    best_eig = at_start.take(np.arange(S))
     settled = np.zeros(S, dtype=bool)
     if M.shape[-1] < 2:
-        return best, best_bound, settled, None
+        return best, best_bound, settled, best_eig
     # with dense D blocks the cluster conditions are nearly dependent and the SQP makes no
     # headway (eosat: none of 130 kinks converged): the smoothing alone
     rows = np.arange(S)
@@ -1211,6 +1221,7 @@ def _cluster_stage(
             gain = c.bound < best_bound[r]
             best.put(r[gain], c.frame.take(np.flatnonzero(gain)))
             best_bound[r[gain]] = c.bound[gain]
+            best_eig.put(r[gain], c.eig.take(np.flatnonzero(gain)))
             shown[part] = c.converged & proved(M[r], basis, c.frame, c.eig, c.multiplier, tol)
         settled[rows[shown]] = True
         rows = _unmet(rows[~shown], best_bound, lower, tol)
@@ -1220,15 +1231,16 @@ def _cluster_stage(
             lower is not None
             and (basis.n_d + basis.n_g) ** 2 * M.shape[-1] ** 2 <= _DINKELBACH_SIZE
         ):
-            rows = _by_dinkelbach(M, basis, rows, best, best_bound, settled, lower, tol)
+            rows = _by_dinkelbach(M, basis, rows, best, best_bound, settled, lower, tol, best_eig)
             if rows.size == 0:
-                return best, best_bound, settled, None
+                return best, best_bound, settled, best_eig
         # where the pair should split (an indefinite multiplier) or the SQP did not settle:
         # Newton's method without the kink test from the better point
         r = minimise_bound(M[rows], basis, best.take(rows), _decrement(tol), steps, _SPLIT)
         gain = r.bound < best_bound[rows]
         best.put(rows[gain], r.frame.take(np.flatnonzero(gain)))
         best_bound[rows[gain]] = r.bound[gain]
+        best_eig.put(rows[gain], r.eig.take(np.flatnonzero(gain)))
         # on the final layout its convergence settles a row only where the dual test proves it:
         # near a face of the cone (a D entry 1e-6 of the largest) the bound's derivatives
         # vanish with D and Newton's test passes far above the optimum (issue 11's seed 13 case
@@ -1246,12 +1258,13 @@ def _cluster_stage(
         rows = rows[~converged]
     rows = _unmet(rows, best_bound, lower, tol)
     if rows.size:
-        found, found_bound, _, last, s = _kink_stage(
+        found, found_bound, _, last, s, found_eig = _kink_stage(
             M[rows], basis, best.take(rows), tol, steps, _SMOOTHING_KINK
         )
         gain = found_bound < best_bound[rows]
         best.put(rows[gain], found.take(np.flatnonzero(gain)))
         best_bound[rows[gain]] = found_bound[gain]
+        best_eig.put(rows[gain], found_eig.take(np.flatnonzero(gain)))
         # the smoothed optimum's own dual: its softmax weights on the top eigenvectors make
         # every derivative vanish there, so the dual test proves the bound to about s log N
         eig = evaluate(M[rows], last)
@@ -1262,7 +1275,7 @@ def _cluster_stage(
         w = np.where(np.isfinite(w), w, 0.0)
         Y = (w / np.sum(w, axis=1, keepdims=True))[:, :, None] * np.eye(p)
         settled[rows] = proved(M[rows], basis, last, eig, Y.astype(complex), tol, best_bound[rows])
-    return best, best_bound, settled, None
+    return best, best_bound, settled, best_eig
 
 
 def _unmet(
@@ -1288,9 +1301,11 @@ def _by_dinkelbach(
     settled: np.ndarray,
     lower: Callable[[np.ndarray], np.ndarray],
     tol: float,
+    best_eig: Eigen,
 ) -> np.ndarray:
     """The cluster stage's rows that its SQP round left, by Dinkelbach's method (diagonal
-    scalings, in place on ``best``, ``best_bound`` and ``settled``); returns the rows left.
+    scalings, in place on ``best``, ``best_bound``, ``settled`` and the decompositions at the
+    best points, ``best_eig``); returns the rows left.
 
     The interior-point method sees no kinks: from the SQP's better point, _CLUSTER_LEVELS
     levels bring the bound to about 1e-7 of the optimum, where a Newton split, a second SQP
@@ -1312,6 +1327,7 @@ def _by_dinkelbach(
         gain = eig.certified < best_bound[rows]
         best.put(rows[gain], at.take(np.flatnonzero(gain)))
         best_bound[rows[gain]] = eig.certified[gain]
+        best_eig.put(rows[gain], eig.take(np.flatnonzero(gain)))
         # (a multiplier's bound holds whatever the point: it proves the better bound kept)
         shown = pair_proved(M[rows], basis, at, eig, tol, best_bound[rows])
         settled[rows[shown]] = True
@@ -1386,7 +1402,7 @@ def _kink_stage(
     tol: float,
     steps: int,
     first: float | None = None,
-) -> tuple[Frame, np.ndarray, np.ndarray, Frame, np.ndarray]:
+) -> tuple[Frame, np.ndarray, np.ndarray, Frame, np.ndarray, Eigen]:
     """The bound's minimum where it is a kink (or a cluster of any size, or an optimum
     approached only in the limit), by continuation on the smoothed bound.
 
@@ -1397,10 +1413,11 @@ def _kink_stage(
     the last one stopped. Once s log N is below a fifth of ``tol`` times the bound and the last
     stage converged, the bound is within ``tol`` of its minimum (relatively, on mu). Returns
     the best point reached, its certified bound (on mu^2), whether it is settled so, the last
-    stage's point and its smoothing.
+    stage's point, its smoothing and the decomposition at the best point.
     """
     S, N, _ = M.shape
-    bound = evaluate(M, frame).certified
+    best_eig = evaluate(M, frame)
+    bound = best_eig.certified
     best = frame.copy()
     best_bound = bound.copy()
     settled = np.zeros(S, dtype=bool)
@@ -1429,6 +1446,7 @@ def _kink_stage(
         gain = r.bound < best_bound[rows]
         best.put(rows[gain], r.frame.take(np.flatnonzero(gain)))
         best_bound[rows[gain]] = r.bound[gain]
+        best_eig.put(rows[gain], r.eig.take(np.flatnonzero(gain)))
         # a stage that did not converge goes on at the same smoothing (a point handed on
         # unconverged may stop the continuation 1 % above the minimum)
         done = r.converged | (retries[rows] >= _SMOOTHING_RETRIES)
@@ -1440,7 +1458,7 @@ def _kink_stage(
         eig = r.eig.take(going)
         terms = None if r.terms is None else r.terms.take(going, known=~done[going])
         rows = rows[~last]
-    return best, best_bound, settled, current, smoothing
+    return best, best_bound, settled, current, smoothing, best_eig
 
 
 def _largest_gram(M: np.ndarray) -> np.ndarray:
