@@ -1222,7 +1222,13 @@ def _cluster_stage(
             best.put(r[gain], c.frame.take(np.flatnonzero(gain)))
             best_bound[r[gain]] = c.bound[gain]
             best_eig.put(r[gain], c.eig.take(np.flatnonzero(gain)))
-            shown[part] = c.converged & proved(M[r], basis, c.frame, c.eig, c.multiplier, tol)
+            # (the dual test on the converged rows only: the others are not settled whatever
+            # it says, and each row's test is its own)
+            conv = np.flatnonzero(c.converged)
+            if conv.size:
+                shown[part[conv]] = proved(
+                    M[r[conv]], basis, c.frame.take(conv), c.eig.take(conv), c.multiplier[conv], tol
+                )
         settled[rows[shown]] = True
         rows = _unmet(rows[~shown], best_bound, lower, tol)
         if rows.size == 0 or attempt == _KINK_ROUNDS - 1:
