@@ -782,16 +782,18 @@ def _trust_region_shift(curv: np.ndarray, Ug: np.ndarray, radius: np.ndarray) ->
         rows = (((Ug / curv) ** 2).sum(axis=1) > radius**2).nonzero()[0]
         c, u2, r = curv[rows], Ug[rows] ** 2, radius[rows]
         x = np.zeros(rows.size)
+        # the rows still iterating, by a mask (a row that stops keeps its x; the others'
+        # arithmetic is row by row, the same as on a compacted array, and the 4-6 iterations
+        # cost fewer calls without the compaction)
+        going = np.ones(rows.size, dtype=bool)
         for _ in range(30):
-            if rows.size == 0:
+            if not going.any():
                 break
             d = c + x[:, None]
             norm = np.maximum(np.sqrt((u2 / d**2).sum(axis=1)), _TINY)
             slope = (u2 / d**3).sum(axis=1) / norm**3
-            x = np.maximum(x + (1.0 / r - 1.0 / norm) / slope, 0.0)
-            going = np.abs(norm - r) > 1e-3 * r
-            nu[rows[~going]] = x[~going]
-            rows, c, u2, r, x = rows[going], c[going], u2[going], r[going], x[going]
+            x = np.where(going, np.maximum(x + (1.0 / r - 1.0 / norm) / slope, 0.0), x)
+            going &= np.abs(norm - r) > 1e-3 * r
         nu[rows] = x
     return np.where(np.isfinite(nu), nu, 0.0)
 
