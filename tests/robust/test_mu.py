@@ -349,3 +349,55 @@ def test_tol_is_the_accuracy_of_both_bounds():
     assert np.all(fine.lower <= coarse.upper * (1 + 1e-12))
     # the upper bounds of the rows where mu is the D-G bound agree to the coarse tol
     assert np.all(np.abs(coarse.upper[met] - fine.upper[met]) <= 1e-4 * fine.upper[met])
+
+
+def test_lazy_sigma_max_claims_are_the_eager_ones():
+    """The sigma_max(M) candidates' claims are formed lazily (``_GramClaim``): their floor
+    (a Rayleigh quotient of M^H M less an allowance) must never exceed sigma_max(M)^2 as
+    LAPACK computes it, whatever the matrix (generic, rank one, repeated singular values,
+    condition 1e8, entries from 1e-6 to 1e6), the claims formed must be sigma_max(M)^2
+    (against numpy's SVD), and ``_best_certified`` must return the same bound, D and G with
+    lazy claims as with every claim formed beforehand (its order of checking does not
+    matter)."""
+    import importlib
+
+    _mu = importlib.import_module("flexsat.robust.mu")
+    rng = np.random.default_rng(11)
+    S, N = 60, 4
+
+    def cplx(*shape):
+        return rng.standard_normal(shape) + 1j * rng.standard_normal(shape)
+
+    M = cplx(S, N, N)
+    M[10:20] = cplx(10, N, 1) @ cplx(10, 1, N)  # rank one
+    Q, _ = np.linalg.qr(cplx(10, N, N))
+    M[20:30] = Q + 1e-9 * cplx(10, N, N)  # nearly unitary: sigma_max repeated
+    U, _ = np.linalg.qr(cplx(10, N, N))
+    V, _ = np.linalg.qr(cplx(10, N, N))
+    M[30:40] = U * np.geomspace(1, 1e-8, N)[None, None, :] @ V  # condition 1e8
+    M[40:] *= 10.0 ** rng.uniform(-6, 6, (20, 1, 1))
+    M /= np.linalg.norm(M, axis=(1, 2))[:, None, None]
+    claim = _mu._GramClaim(M)
+    floor = claim.floor()
+    eager = _mu._largest_gram(M)
+    assert np.all(floor <= eager)
+    assert np.all(claim[np.arange(S)] == eager)
+    assert np.allclose(eager, np.linalg.norm(M, 2, axis=(1, 2)) ** 2, rtol=1e-12, atol=0)
+    # three candidates: D = I, a diagonal D with its own sigma_max claim, and one with a claim
+    # of its own (a scaled identity's bound, larger than sigma_max(M)^2 on half the rows)
+    d = 10.0 ** rng.uniform(-1, 1, (S, N))
+    D = np.zeros((S, N, N), complex)
+    D[:, np.arange(N), np.arange(N)] = d
+    s = np.sqrt(d)
+    balanced = s[:, :, None] * M / s[:, None, :]
+    zero = np.zeros_like(M)
+    identity = np.broadcast_to(np.eye(N, dtype=complex), M.shape).copy()
+    other = eager * np.where(np.arange(S) % 2 == 0, 0.99, 1.5)
+    lazy = [
+        (identity, zero, _mu._GramClaim(M)),
+        (D, zero, _mu._GramClaim(balanced)),
+        (identity, zero, other),
+    ]
+    formed = [(identity, zero, eager), (D, zero, _mu._largest_gram(balanced)), lazy[2]]
+    for a, b in zip(_mu._best_certified(M, lazy), _mu._best_certified(M, formed), strict=True):
+        assert np.array_equal(a, b)
