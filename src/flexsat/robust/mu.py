@@ -794,8 +794,8 @@ def _bounds(
     identity = np.broadcast_to(np.eye(N, dtype=complex), Ms.shape).copy()
     osborne = _frame_of_block_scalings(d_osborne, basis)
     candidates = [
-        (identity, np.zeros_like(Ms), _largest_gram(Ms)),
-        (*_normalised(*osborne.matrices()), _largest_gram(balanced(Ms, osborne))),
+        (identity, np.zeros_like(Ms), _GramClaim(Ms)),
+        (*_normalised(*osborne.matrices()), _GramClaim(balanced(Ms, osborne))),
     ]
 
     def add_candidate(
@@ -957,15 +957,20 @@ def _bounds(
         improves on the current bound."""
         keep = ~stopped[rows]
         rows, local = rows[keep], start.take(np.flatnonzero(keep))
+        # the decomposition at ``local`` where known (the start's, where the warm start formed
+        # it; then the Newton stage's, handed to the cluster stage: the same evaluation, row by
+        # row, that it would form again)
         local_eig = None if start_eig is None else start_eig.take(np.flatnonzero(keep))
         for stage in (_newton_stage, _cluster_stage):
             if stage is _cluster_stage:
                 keep = np.isin(rows, open_rows())
                 keep &= ~trusted[rows] & np.isfinite(bound[rows]) & (bound[rows] > 0)
                 rows, local = rows[keep], local.take(np.flatnonzero(keep))
+                local_eig = local_eig.take(np.flatnonzero(keep))
                 if dinkelbach and not layout.diagonal and rows.size:
                     keep = by_dinkelbach(rows, local)
                     rows, local = rows[keep], local.take(np.flatnonzero(keep))
+                    local_eig = local_eig.take(np.flatnonzero(keep))
             if rows.size == 0:
                 return
             if stage is _cluster_stage:
@@ -974,14 +979,14 @@ def _bounds(
                 # repeated class stack, and the diagonal layout before them is their start)
                 meet = functools.partial(_rows_of, lower_of, rows) if basis.diagonal else None
                 found, found_bound, settled, found_eig = stage(
-                    Ms[rows], layout, local, tol, steps, meet
+                    Ms[rows], layout, local, tol, steps, meet, local_eig
                 )
             else:
                 kink = _KINK_FINAL if basis.diagonal else _KINK
                 found, found_bound, settled, found_eig = stage(
                     Ms[rows], layout, local, tol, steps, kink, basis.diagonal, local_eig
                 )
-            local = found
+            local, local_eig = found, found_eig
             better = found_bound <= bound[rows]
             take = rows[better]
             frame.put(take, found.take(np.flatnonzero(better)))
@@ -1115,10 +1120,13 @@ def _bounds(
         # are small, as for the method itself: on a drive angle repeated 8 times the full
         # solve's rows are seldom proved, and the second solve doubled the CPU time of its
         # robustness study (no bound moved).
-        claimed = np.sqrt(np.maximum(np.min([c for _, _, c in candidates], axis=0), 0.0))
+        # (the claims of those rows only: the lazy ones are formed where asked)
+        open_ = np.flatnonzero(~trusted & ~stopped & ~diagonal_trusted)
+        claims = np.min([_claims(c, open_) for _, _, c in candidates], axis=0, initial=np.inf)
+        claimed = np.sqrt(np.maximum(claims, 0.0))
         with np.errstate(invalid="ignore"):
-            wide = ~(claimed - lower <= tol * claimed)
-        unproved = np.flatnonzero(wide & ~trusted & ~stopped & ~diagonal_trusted)
+            wide = ~(claimed - lower[open_] <= tol * claimed)
+        unproved = open_[wide]
         if unproved.size:
             (up_d, low_d, delta_d, D_d, G_d), stopped_d = _bounds(
                 Ms[unproved], first, tol, max_iterations, None if limit is None else limit[unproved]
@@ -1196,10 +1204,13 @@ def _cluster_stage(
     tol: float,
     steps: int,
     lower: Callable[[np.ndarray], np.ndarray] | None = None,
-) -> tuple[Frame, np.ndarray, np.ndarray, None]:
+    eig: Eigen | None = None,
+) -> tuple[Frame, np.ndarray, np.ndarray, Eigen]:
     """The bound's minimum where Newton's method stopped short of it (at a kink, or where a
-    near eigenvalue limits its steps): the point, its certified bound on mu^2 and whether it is
-    settled (proved optimal within ``tol`` by the dual test of :mod:`flexsat.robust.kinks`).
+    near eigenvalue limits its steps): the point, its certified bound on mu^2, whether it is
+    settled (proved optimal within ``tol`` by the dual test of :mod:`flexsat.robust.kinks`) and
+    the eigen-decomposition there (``evaluate`` of the point, row by row; ``eig``: the one at
+    ``frame``, where the caller has it).
 
     Rounds of sequential quadratic programming on the top pair (:func:`minimise_cluster`),
     settled where the dual test proves its point, and of Newton's method without the kink test
@@ -1219,11 +1230,13 @@ def _cluster_stage(
     """
     S = M.shape[0]
     best = frame.copy()
-    at_start = evaluate(M, frame)
+    at_start = evaluate(M, frame) if eig is None else eig
     best_bound = at_start.certified
+    # (a copy: the rows' decompositions are written in place as their points improve)
+    best_eig = at_start.take(np.arange(S))
     settled = np.zeros(S, dtype=bool)
     if M.shape[-1] < 2:
-        return best, best_bound, settled, None
+        return best, best_bound, settled, best_eig
     # with dense D blocks the cluster conditions are nearly dependent and the SQP makes no
     # headway (eosat: none of 130 kinks converged): the smoothing alone
     rows = np.arange(S)
@@ -1247,7 +1260,14 @@ def _cluster_stage(
             gain = c.bound < best_bound[r]
             best.put(r[gain], c.frame.take(np.flatnonzero(gain)))
             best_bound[r[gain]] = c.bound[gain]
-            shown[part] = c.converged & proved(M[r], basis, c.frame, c.eig, c.multiplier, tol)
+            best_eig.put(r[gain], c.eig.take(np.flatnonzero(gain)))
+            # (the dual test on the converged rows only: the others are not settled whatever
+            # it says, and each row's test is its own)
+            conv = np.flatnonzero(c.converged)
+            if conv.size:
+                shown[part[conv]] = proved(
+                    M[r[conv]], basis, c.frame.take(conv), c.eig.take(conv), c.multiplier[conv], tol
+                )
         settled[rows[shown]] = True
         rows = _unmet(rows[~shown], best_bound, lower, tol)
         if rows.size == 0 or attempt == _KINK_ROUNDS - 1:
@@ -1256,15 +1276,16 @@ def _cluster_stage(
             lower is not None
             and (basis.n_d + basis.n_g) ** 2 * M.shape[-1] ** 2 <= _DINKELBACH_SIZE
         ):
-            rows = _by_dinkelbach(M, basis, rows, best, best_bound, settled, lower, tol)
+            rows = _by_dinkelbach(M, basis, rows, best, best_bound, settled, lower, tol, best_eig)
             if rows.size == 0:
-                return best, best_bound, settled, None
+                return best, best_bound, settled, best_eig
         # where the pair should split (an indefinite multiplier) or the SQP did not settle:
         # Newton's method without the kink test from the better point
         r = minimise_bound(M[rows], basis, best.take(rows), _decrement(tol), steps, _SPLIT)
         gain = r.bound < best_bound[rows]
         best.put(rows[gain], r.frame.take(np.flatnonzero(gain)))
         best_bound[rows[gain]] = r.bound[gain]
+        best_eig.put(rows[gain], r.eig.take(np.flatnonzero(gain)))
         # on the final layout its convergence settles a row only where the dual test proves it:
         # near a face of the cone (a D entry 1e-6 of the largest) the bound's derivatives
         # vanish with D and Newton's test passes far above the optimum (issue 11's seed 13 case
@@ -1282,12 +1303,13 @@ def _cluster_stage(
         rows = rows[~converged]
     rows = _unmet(rows, best_bound, lower, tol)
     if rows.size:
-        found, found_bound, _, last, s = _kink_stage(
+        found, found_bound, _, last, s, found_eig = _kink_stage(
             M[rows], basis, best.take(rows), tol, steps, _SMOOTHING_KINK
         )
         gain = found_bound < best_bound[rows]
         best.put(rows[gain], found.take(np.flatnonzero(gain)))
         best_bound[rows[gain]] = found_bound[gain]
+        best_eig.put(rows[gain], found_eig.take(np.flatnonzero(gain)))
         # the smoothed optimum's own dual: its softmax weights on the top eigenvectors make
         # every derivative vanish there, so the dual test proves the bound to about s log N
         eig = evaluate(M[rows], last)
@@ -1298,7 +1320,7 @@ def _cluster_stage(
         w = np.where(np.isfinite(w), w, 0.0)
         Y = (w / np.sum(w, axis=1, keepdims=True))[:, :, None] * np.eye(p)
         settled[rows] = proved(M[rows], basis, last, eig, Y.astype(complex), tol, best_bound[rows])
-    return best, best_bound, settled, None
+    return best, best_bound, settled, best_eig
 
 
 def _unmet(
@@ -1324,9 +1346,11 @@ def _by_dinkelbach(
     settled: np.ndarray,
     lower: Callable[[np.ndarray], np.ndarray],
     tol: float,
+    best_eig: Eigen,
 ) -> np.ndarray:
     """The cluster stage's rows that its SQP round left, by Dinkelbach's method (diagonal
-    scalings, in place on ``best``, ``best_bound`` and ``settled``); returns the rows left.
+    scalings, in place on ``best``, ``best_bound``, ``settled`` and the decompositions at the
+    best points, ``best_eig``); returns the rows left.
 
     The interior-point method sees no kinks: from the SQP's better point, _CLUSTER_LEVELS
     levels bring the bound to about 1e-7 of the optimum, where a Newton split, a second SQP
@@ -1348,6 +1372,7 @@ def _by_dinkelbach(
         gain = eig.certified < best_bound[rows]
         best.put(rows[gain], at.take(np.flatnonzero(gain)))
         best_bound[rows[gain]] = eig.certified[gain]
+        best_eig.put(rows[gain], eig.take(np.flatnonzero(gain)))
         # (a multiplier's bound holds whatever the point: it proves the better bound kept)
         shown = pair_proved(M[rows], basis, at, eig, tol, best_bound[rows])
         settled[rows[shown]] = True
@@ -1389,7 +1414,8 @@ def _escape(
     complex 2, real 3), diagonal scalings, ended at 115.3 in it, 2.5 times AB13MD's 45.70;
     32.38 now.
     """
-    claims = np.array([np.where(np.isfinite(c[rows]), c[rows], np.inf) for _, _, c in candidates])
+    claims = np.array([_claims(c, rows) for _, _, c in candidates])
+    claims = np.where(np.isfinite(claims), claims, np.inf)
     pick = np.argmin(claims, axis=0)
     D0, G0 = np.empty((2, rows.size, *M.shape[1:]), complex)
     for c in np.unique(pick):
@@ -1421,7 +1447,7 @@ def _kink_stage(
     tol: float,
     steps: int,
     first: float | None = None,
-) -> tuple[Frame, np.ndarray, np.ndarray, Frame, np.ndarray]:
+) -> tuple[Frame, np.ndarray, np.ndarray, Frame, np.ndarray, Eigen]:
     """The bound's minimum where it is a kink (or a cluster of any size, or an optimum
     approached only in the limit), by continuation on the smoothed bound.
 
@@ -1432,10 +1458,11 @@ def _kink_stage(
     the last one stopped. Once s log N is below a fifth of ``tol`` times the bound and the last
     stage converged, the bound is within ``tol`` of its minimum (relatively, on mu). Returns
     the best point reached, its certified bound (on mu^2), whether it is settled so, the last
-    stage's point and its smoothing.
+    stage's point, its smoothing and the decomposition at the best point.
     """
     S, N, _ = M.shape
-    bound = evaluate(M, frame).certified
+    best_eig = evaluate(M, frame)
+    bound = best_eig.certified
     best = frame.copy()
     best_bound = bound.copy()
     settled = np.zeros(S, dtype=bool)
@@ -1464,6 +1491,7 @@ def _kink_stage(
         gain = r.bound < best_bound[rows]
         best.put(rows[gain], r.frame.take(np.flatnonzero(gain)))
         best_bound[rows[gain]] = r.bound[gain]
+        best_eig.put(rows[gain], r.eig.take(np.flatnonzero(gain)))
         # a stage that did not converge goes on at the same smoothing (a point handed on
         # unconverged may stop the continuation 1 % above the minimum)
         done = r.converged | (retries[rows] >= _SMOOTHING_RETRIES)
@@ -1475,13 +1503,72 @@ def _kink_stage(
         eig = r.eig.take(going)
         terms = None if r.terms is None else r.terms.take(going, known=~done[going])
         rows = rows[~last]
-    return best, best_bound, settled, current, smoothing
+    return best, best_bound, settled, current, smoothing, best_eig
 
 
 def _largest_gram(M: np.ndarray) -> np.ndarray:
     """sigma_max(M)^2 for a stack (S, N, N): the top eigenvalue of M^H M."""
     gram = np.conj(np.swapaxes(M, -1, -2)) @ M
     return np.linalg.eigvalsh(hermitian(gram))[:, -1]
+
+
+# Rayleigh quotients of M^H M after this many power steps from a fixed vector: the floor of
+# sigma_max(M)^2 that lets most rows skip the eigenvalue (see _GramClaim)
+_FLOOR_STEPS = 3
+# the floor's allowance for the rounding of the eigenvalue it stands for, relative to
+# tr(M^H M) >= sigma_max(M)^2 (eigvalsh's error is a few eps of it)
+_FLOOR_ROOM = 1e-12
+
+
+class _GramClaim:
+    """The claim sigma_max(M)^2 of a candidate with D = I in M's coordinates (for the balanced
+    M of the Osborne candidate, the Osborne D), formed lazily: ``_best_certified`` needs it only
+    where it could beat the other candidates' certified bounds, which a cheap floor (a Rayleigh
+    quotient of M^H M, less an allowance for the eigenvalue's rounding) rules out on most rows
+    (on today's and the mixed stack, all but a few of 1,000 rows each: two ``eigvalsh`` of
+    the whole stack saved).
+
+    Indexing (``claim[rows]``) forms the missing values of those rows: each row's is
+    :func:`_largest_gram`'s to the last bit (LAPACK works matrix by matrix), whichever rows are
+    formed together.
+    """
+
+    def __init__(self, M: np.ndarray) -> None:
+        self.M = M
+        self.values = np.full(M.shape[0], np.nan)
+        self.formed = np.zeros(M.shape[0], dtype=bool)
+        self._floor: np.ndarray | None = None
+
+    def __getitem__(self, rows: np.ndarray | slice) -> np.ndarray:
+        rows = np.arange(self.M.shape[0])[rows]
+        missing = rows[~self.formed[rows]]
+        if missing.size:
+            self.values[missing] = _largest_gram(self.M[missing])
+            self.formed[missing] = True
+        return self.values[rows]
+
+    def floor(self) -> np.ndarray:
+        """A value (S,) below the claim of every row (the eigenvalue as LAPACK computes it),
+        formed once."""
+        if self._floor is not None:
+            return self._floor
+        M = self.M
+        gram = np.conj(np.swapaxes(M, -1, -2)) @ M
+        v = np.ones(M.shape[:2], complex)
+        with np.errstate(all="ignore"):
+            for _ in range(_FLOOR_STEPS):
+                v = np.einsum("sij,sj->si", gram, v)
+                v /= vector_norm(v, 1, keepdims=True)
+            rq = np.real(np.einsum("si,si->s", np.conj(v), np.einsum("sij,sj->si", gram, v)))
+            trace = np.real(np.einsum("sii->s", gram))
+            floor = rq - _FLOOR_ROOM * trace
+        self._floor = np.where(np.isfinite(floor), floor, -np.inf)
+        return self._floor
+
+
+def _claims(claim: np.ndarray | _GramClaim, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
+    """A candidate's claims of some rows (formed where lazy)."""
+    return claim[rows]
 
 
 def _off_diagonal(X: np.ndarray) -> np.ndarray:
@@ -1518,7 +1605,7 @@ def _warm_start(
     M: np.ndarray,
     basis: Scalings,
     osborne: Frame,
-    osborne_bound: np.ndarray,
+    osborne_bound: np.ndarray | _GramClaim,
     tol: float,
     steps: int,
     extensions: int = _EXTENSIONS,
@@ -1569,7 +1656,11 @@ def _warm_start(
     # 0.171254, and 0.110 against 0.0875 below it; from the balancing 0.171252 and 0.0839)
     with np.errstate(all="ignore"):
         eig = evaluate(M, warm)
-        rows = np.flatnonzero(~(eig.lam[:, -1] <= osborne_bound))
+        top = eig.lam[:, -1]
+        # (the balancing's bound formed only where the interpolated one is above its floor)
+        floor = osborne_bound.floor() if isinstance(osborne_bound, _GramClaim) else osborne_bound
+        doubt = np.flatnonzero(~(top <= floor))
+        rows = doubt[~(top[doubt] <= _claims(osborne_bound, doubt))]
         if rows.size:
             warm.put(rows, osborne.take(rows))
             eig.put(rows, evaluate(M[rows], osborne.take(rows)))
@@ -1660,7 +1751,7 @@ def _certify(M: np.ndarray, D: np.ndarray, G: np.ndarray, claimed: np.ndarray) -
 
 
 def _best_certified(
-    M: np.ndarray, candidates: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    M: np.ndarray, candidates: list[tuple[np.ndarray, np.ndarray, np.ndarray | _GramClaim]]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The smallest bound among the candidates (D, G, the bound on mu^2 their solver claims),
     each re-checked against its own certificate (:func:`_certify`). Returns upper (S,), D, G
@@ -1668,32 +1759,54 @@ def _best_certified(
 
     A certified value is never below its claim, so the candidates are checked in the order of
     their claims, each row until no unchecked claim is below its best certified value: usually
-    one check per row.
+    one check per row. The smallest certified value does not depend on that order (a candidate
+    skipped has a claim, hence a certified value, at or above the best), so the lazy claims
+    (:class:`_GramClaim`) are checked after the others, and formed only on the rows where
+    their floor is below the best certified value by then.
     """
     S = M.shape[0]
-    # a claim below zero (the LMI holds with room at t = 0) proves mu = 0 if it certifies
-    claims = np.array(
-        [np.where(np.isfinite(c), np.maximum(c, 0.0), np.inf) for _, _, c in candidates]
-    )
-    order = np.argsort(claims, axis=0, kind="stable")
     best = np.full(S, np.inf)
     which = np.zeros(S, dtype=int)
     every = np.arange(S)
-    # the Hermitian parts: the certificate is checked with them (A's Hermitian part is the one
-    # of G's Hermitian part), and they are what is returned (a solver's G may carry rounding);
-    # formed on the rows checked and returned only (entry by entry, the same numbers)
-    for rank in range(len(candidates)):
-        pick = order[rank]
-        claim = claims[pick, every]
-        rows = np.flatnonzero(np.isfinite(claim) & (claim < best))
-        if rows.size == 0:
-            break
-        for c in np.unique(pick[rows]):
-            r = rows[pick[rows] == c]
-            D, G, _ = candidates[c]
-            value = _certify(M[r], hermitian(D[r]), hermitian(G[r]), claim[r])
-            take = value < best[r]
-            best[r[take]], which[r[take]] = value[take], c
+
+    def check(indices: list[int], claims: np.ndarray) -> None:
+        """Certify the candidates ``indices`` (their claims (len(indices), S), inf where not
+        to be checked) in the order of their claims, row by row, into best and which."""
+        order = np.argsort(claims, axis=0, kind="stable")
+        # the Hermitian parts: the certificate is checked with them (A's Hermitian part is the
+        # one of G's Hermitian part), and they are what is returned (a solver's G may carry
+        # rounding); formed on the rows checked and returned only (entry by entry, the same
+        # numbers)
+        for rank in range(len(indices)):
+            pick = order[rank]
+            claim = claims[pick, every]
+            rows = np.flatnonzero(np.isfinite(claim) & (claim < best))
+            if rows.size == 0:
+                break
+            for k in np.unique(pick[rows]):
+                r = rows[pick[rows] == k]
+                c = indices[k]
+                D, G, _ = candidates[c]
+                value = _certify(M[r], hermitian(D[r]), hermitian(G[r]), claim[r])
+                take = value < best[r]
+                best[r[take]], which[r[take]] = value[take], c
+
+    # a claim below zero (the LMI holds with room at t = 0) proves mu = 0 if it certifies
+    def usable(c: np.ndarray) -> np.ndarray:
+        return np.where(np.isfinite(c), np.maximum(c, 0.0), np.inf)
+
+    lazy = [i for i, (_, _, c) in enumerate(candidates) if isinstance(c, _GramClaim)]
+    eager = [i for i in range(len(candidates)) if i not in lazy]
+    if eager:
+        check(eager, np.array([usable(candidates[i][2]) for i in eager]))
+    if lazy:
+        claims = np.full((len(lazy), S), np.inf)
+        for k, i in enumerate(lazy):
+            claim = candidates[i][2]
+            with np.errstate(invalid="ignore"):
+                rows = np.flatnonzero(~(claim.floor() >= best))
+            claims[k, rows] = usable(claim[rows])
+        check(lazy, claims)
     best_D, best_G = np.zeros_like(M), np.zeros_like(M)
     for c, (D, G, _) in enumerate(candidates):
         rows = np.flatnonzero(which == c)
