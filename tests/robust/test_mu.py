@@ -401,3 +401,34 @@ def test_lazy_sigma_max_claims_are_the_eager_ones():
     formed = [(identity, zero, eager), (D, zero, _mu._largest_gram(balanced)), lazy[2]]
     for a, b in zip(_mu._best_certified(M, lazy), _mu._best_certified(M, formed), strict=True):
         assert np.array_equal(a, b)
+
+
+def test_a_row_of_a_stack_is_bounded_as_tightly_as_alone_where_the_warm_start_misleads():
+    """40 frequencies of the eosat study's LQR robust-performance stack (`flexsat run
+    examples/eosat.toml`: N = 21, three real scalars repeated 3 times, a complex 3 x 3 and a
+    3 x 9 full block), around its peak (row 19). Inside the stack the diagonal layout's warm
+    start (scalings solved on every 8th row, interpolated) was worse there than Osborne's
+    balancing, and Newton's method stalled from it: 0.171450, 0.115 % above AB13MD's bound on
+    the same matrix (0.1712535), while the row alone, from the balancing, gives 0.171252. The
+    peak is what the study reports: every row within 10 % of the stack's peak must be within
+    0.1 % of AB13MD (issue 11), and the peak row within tol of its bound alone."""
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("slycot")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import mu_classes
+
+    path = Path(__file__).resolve().parents[1] / "data" / "mu" / "eosat_lqr_rp_rows40_80.npz"
+    M = np.load(path)["M"]
+    blocks = [[-3, 0], [-3, 0], [-3, 0], [3, 3], [3, 9]]
+    b = mu(M, blocks)
+    assert np.all(b.lower <= b.upper)
+    peak = int(np.argmax(b.upper))
+    assert peak == 19
+    for row in np.flatnonzero(b.upper >= 0.9 * b.upper[peak]):
+        reference, certified = mu_classes.ab13md_bound(M[row], blocks)
+        assert certified
+        assert b.upper[row] <= reference * (1 + 1e-3), (row, b.upper[row], reference)
+    alone = mu(M[peak], blocks)
+    assert abs(b.upper[peak] - alone.upper) <= 1e-4 * alone.upper
