@@ -396,16 +396,18 @@ def real_scalar_reference(M: np.ndarray, radius: float, points: int = 200_001) -
                 D[:, solved] = radius
                 return A, (det(D) - A) / radius
 
-            def imaginary(values: np.ndarray, A: np.ndarray, B: np.ndarray, solved=solved):
+            # for k = 2, Im(A conj(B))'s coefficients in t (rational arithmetic, once)
+            h = _pair_imaginary_coefficients(M, solved) if k == 2 and not real else None
+
+            def imaginary(values: np.ndarray, A: np.ndarray, B: np.ndarray, h=h):
                 """Im(A conj(B)), whose zeros give real x = -A / B; for k = 2 from its
-                coefficients in t computed in rational arithmetic: det M and Im(m_oo
-                conj(m_ss)) cancel at the rounding level of the entries for a nilpotent M,
-                where the product of the rounded A and B is noise."""
-                if k != 2:
+                coefficients ``h`` in t: det M and Im(m_oo conj(m_ss)) cancel at the rounding
+                level of the entries for a nilpotent M, where the product of the rounded A and
+                B is noise."""
+                if h is None:
                     return np.imag(A * np.conj(B))
-                h0, h1, h2 = _pair_imaginary_coefficients(M, solved)
                 t = values[:, 0]
-                return (h2 * t + h1) * t + h0
+                return (h[2] * t + h[1]) * t + h[0]
 
             A, B = affine(G)
             if real:
@@ -468,20 +470,25 @@ def _exact_entries(M: np.ndarray) -> list[list[tuple[Fraction, Fraction]]]:
     return [[(Fraction(float(v.real)), Fraction(float(v.imag))) for v in row] for row in M]
 
 
-def _exact_det2(M: np.ndarray) -> complex:
-    """det M of a 2 x 2 M in rational arithmetic, rounded once."""
+def _exact_det2_parts(M: np.ndarray) -> tuple[Fraction, Fraction]:
+    """det M of a 2 x 2 M in rational arithmetic: (real part, imaginary part)."""
     (p, q), (r, t) = _exact_entries(M)
     re = p[0] * t[0] - p[1] * t[1] - (q[0] * r[0] - q[1] * r[1])
     im = p[0] * t[1] + p[1] * t[0] - (q[0] * r[1] + q[1] * r[0])
+    return re, im
+
+
+def _exact_det2(M: np.ndarray) -> complex:
+    """det M of a 2 x 2 M in rational arithmetic, rounded once."""
+    re, im = _exact_det2_parts(M)
     return complex(float(re), float(im))
 
 
 def _pair_imaginary_coefficients(M: np.ndarray, solved: int) -> tuple[float, float, float]:
     """h0, h1, h2 of Im(A conj(B)) = h0 + h1 t + h2 t^2 for A = 1 - m_oo t, B = -m_ss + c t
     (c = det M, o the other index), each computed in rational arithmetic and rounded once."""
-    (p, q), (r, t) = _exact_entries(M)
-    c_re = p[0] * t[0] - p[1] * t[1] - (q[0] * r[0] - q[1] * r[1])
-    c_im = p[0] * t[1] + p[1] * t[0] - (q[0] * r[1] + q[1] * r[0])
+    (p, _), (_, t) = _exact_entries(M)
+    c_re, c_im = _exact_det2_parts(M)
     ss, oo = (p, t) if solved == 0 else (t, p)
     # A conj(B) = (1 - oo t)(-conj(ss) + conj(c) t)
     h0 = ss[1]

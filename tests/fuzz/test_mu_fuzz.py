@@ -45,7 +45,7 @@ def _check_exact(M: np.ndarray, b, structure) -> None:
         ):
             _check_exact_real(M, b, structure)
         elif len(structure.blocks) == 2 and all(blk.kind == "real" for blk in structure.blocks):
-            _check_exact_pair(M, b, blocks_of(structure))
+            _check_exact_pair(M, b, _blocks_of(structure))
         else:  # only a zero pattern with no cycle is exact here
             assert b.upper == 0
             _check_zero(M, b, structure)
@@ -83,7 +83,7 @@ def _check_exact_real(M: np.ndarray, b, structure) -> None:
     assert b.upper / scale >= reference * (1 - 1e-9)
 
 
-def blocks_of(structure) -> list[list[int]]:
+def _blocks_of(structure) -> list[list[int]]:
     return [[-blk.rows, 0] for blk in structure.blocks]
 
 

@@ -874,11 +874,11 @@ def _bounds(
             refined[todo] = True
         return lower[rows]
 
-    # Dinkelbach's method where its dense Newton systems are small (K^2 N^2 products per matrix
-    # and iteration: a drive angle's 8 x 8 repeated block, K = 136, is left to the stages after)
-    dinkelbach = (basis.n_d + basis.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE
-    # (the same test for the diagonal layout of a full Hermitian solve)
-    small_diagonal = (first.n_d + first.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE
+    # Dinkelbach's method where its dense Newton systems are small (a drive angle's 8 x 8
+    # repeated block, K = 136, is left to the stages after); the same test for the diagonal
+    # layout of a full Hermitian solve
+    dinkelbach = _dinkelbach_fits(basis, N)
+    small_diagonal = _dinkelbach_fits(first, N)
 
     def by_dinkelbach(rows: np.ndarray, at: Frame) -> np.ndarray:
         """Dinkelbach's method on the full Hermitian bound of some rows from their frame
@@ -1148,6 +1148,13 @@ def _bounds(
     return (upper, np.minimum(lower, upper), delta, D, G), stopped
 
 
+def _dinkelbach_fits(scalings: Scalings, N: int) -> bool:
+    """Whether Dinkelbach's dense Newton systems are small for these scalings of N x N
+    matrices: K^2 N^2 products per matrix and iteration (K the D and G parameters) at most
+    ``_DINKELBACH_SIZE``."""
+    return (scalings.n_d + scalings.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE
+
+
 def _decrement(tol: float) -> float:
     """The relative Newton decrement at which Newton's method on the bound stops: the decrease
     left is about half of it (on mu^2), so ``_DECREMENT`` tol leaves mu within a small fraction
@@ -1272,10 +1279,7 @@ def _cluster_stage(
         rows = _unmet(rows[~shown], best_bound, lower, tol)
         if rows.size == 0 or attempt == _KINK_ROUNDS - 1:
             break
-        if (
-            lower is not None
-            and (basis.n_d + basis.n_g) ** 2 * M.shape[-1] ** 2 <= _DINKELBACH_SIZE
-        ):
+        if lower is not None and _dinkelbach_fits(basis, M.shape[-1]):
             rows = _by_dinkelbach(M, basis, rows, best, best_bound, settled, lower, tol, best_eig)
             if rows.size == 0:
                 return best, best_bound, settled, best_eig
@@ -1605,7 +1609,7 @@ def _warm_start(
     M: np.ndarray,
     basis: Scalings,
     osborne: Frame,
-    osborne_bound: np.ndarray | _GramClaim,
+    osborne_bound: _GramClaim,
     tol: float,
     steps: int,
     extensions: int = _EXTENSIONS,
@@ -1658,8 +1662,7 @@ def _warm_start(
         eig = evaluate(M, warm)
         top = eig.lam[:, -1]
         # (the balancing's bound formed only where the interpolated one is above its floor)
-        floor = osborne_bound.floor() if isinstance(osborne_bound, _GramClaim) else osborne_bound
-        doubt = np.flatnonzero(~(top <= floor))
+        doubt = np.flatnonzero(~(top <= osborne_bound.floor()))
         rows = doubt[~(top[doubt] <= _claims(osborne_bound, doubt))]
         if rows.size:
             warm.put(rows, osborne.take(rows))

@@ -296,12 +296,12 @@ def _value(coef: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     Horner's rule in x (a b multiply-adds on (S, K) arrays: ten times fewer operations than
     the sum over the powers' outer products)."""
     a, b = coef.shape[1:]
-    out = np.zeros(x.shape, complex)
+    out: np.ndarray | None = None
     for i in range(a - 1, -1, -1):
         row = np.broadcast_to(coef[:, i, b - 1, None], x.shape)
         for j in range(b - 2, -1, -1):
             row = row * y + coef[:, i, j, None]
-        out = row if i == a - 1 else out * x + row
+        out = row if out is None else out * x + row
     return out
 
 
