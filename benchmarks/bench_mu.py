@@ -13,14 +13,15 @@ Prints a table; ``--json`` prints one line {"flexsat_s", "ab13md_s",
 0.1 % above AB13MD's.
 
 ``--classes`` adds, for every class of ``mu_classes.py`` (pure real, complex scalars, repeated
-scalars, full blocks, mixed), ``--cases`` random cases (default 500) against AB13MD and a
-1,000-frequency stack of a lightly damped system timed against the AB13MD loop: the JSON gains
-{"classes": {NAME: {"cases", "max_rel_above_ab13md", "bad_results", "zero_upper",
-"ab13md_not_certified", "flexsat_s", "ab13md_s", "stack_flexsat_s", "stack_ab13md_s",
-"stack_speedup", "stack_max_rel_above_ab13md"}}}. ``--seeds`` (default 0, what CI's sample
-and the recorded figures use) runs ``--cases`` for each seed of the generator: fresh seeds
-are what shows a bound tuned to seed 0's cases (the JSON then gains "seeds" and, per class,
-"max_rel_above_ab13md_by_seed").
+scalars, full blocks, mixed; and ``large``, N = 9 to 21 like a spacecraft's LFT with a
+performance channel), ``--cases`` random cases (default 500) against AB13MD and a
+1,000-frequency stack (``large``: 100) of a lightly damped system timed against the AB13MD
+loop: the JSON gains {"classes": {NAME: {"cases", "max_rel_above_ab13md", "bad_results",
+"zero_upper", "ab13md_not_certified", "flexsat_s", "ab13md_s", "stack_flexsat_s",
+"stack_ab13md_s", "stack_speedup", "stack_max_rel_above_ab13md", "stack_frequencies"}}}.
+``--seeds`` (default 0, what CI's sample and the recorded figures use) runs ``--cases`` for
+each seed of the generator: fresh seeds are what shows a bound tuned to seed 0's cases (the
+JSON then gains "seeds" and, per class, "max_rel_above_ab13md_by_seed").
 """
 
 from __future__ import annotations
@@ -75,7 +76,7 @@ def classes_report(cases: int, seeds: tuple[int, ...] = (0,)) -> dict:
     """Per class: random cases against AB13MD (``cases`` per seed of the generator), and the
     timed 1,000-frequency stack."""
     out = {}
-    for cls in mu_classes.CLASSES:
+    for cls in (*mu_classes.CLASSES, mu_classes.LARGE):
         runs = {seed: mu_classes.compare(cls, cases, seed=seed) for seed in seeds}
         c = mu_classes.Comparison(
             *(
@@ -89,7 +90,8 @@ def classes_report(cases: int, seeds: tuple[int, ...] = (0,)) -> dict:
             sum(r.flexsat_s for r in runs.values()),
             sum(r.ab13md_s for r in runs.values()),
         )
-        blocks, stack = mu_classes.class_stack(cls)
+        frequencies = 100 if cls == mu_classes.LARGE else 1000
+        blocks, stack = mu_classes.class_stack(cls, frequencies)
         t0 = time.process_time()
         bounds = mu(stack, blocks)
         stack_flexsat = time.process_time() - t0
@@ -106,6 +108,7 @@ def classes_report(cases: int, seeds: tuple[int, ...] = (0,)) -> dict:
             "stack_ab13md_s": stack_ab13md,
             "stack_speedup": stack_ab13md / stack_flexsat,
             "stack_max_rel_above_ab13md": _max_rel_above(bounds.upper, reference),
+            "stack_frequencies": frequencies,
         }
         if len(seeds) > 1:
             out[cls]["max_rel_above_ab13md_by_seed"] = {

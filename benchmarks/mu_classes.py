@@ -11,6 +11,12 @@ Structure classes (``CLASSES``):
 - ``full``: 2-3 full complex blocks, square and not, at least one larger than 1 x 1;
 - ``mixed``: real scalars, complex scalars and a full block.
 
+Beyond those (``LARGE``, not in ``CLASSES``): ``large``, the size of a spacecraft's LFT with a
+performance channel, N = 9 to 21: two or three real scalars repeated 2 or 3 times (physical
+parameters), a complex square block of 2 or 3 and a non-square full block of 2-3 x 3-9 (the
+eosat study's robust-performance structure is one of them); its timing stack has 100
+frequencies (AB13MD takes up to ~0.6 s a matrix at this size).
+
 Matrix kinds (``KINDS``), for every class: complex Gaussian, real Gaussian, ill-conditioned
 (condition number 1e2 to 1e8), rank one, nilpotent, near a multiple of a unitary matrix (repeated
 singular values), entries scaled from 1e-6 to 1e6 (row and column scalings of 1e-3 to 1e3), and
@@ -36,6 +42,7 @@ import numpy as np
 from flexsat.robust import block_structure
 
 CLASSES = ("real", "complex", "repeated", "full", "mixed")
+LARGE = "large"
 # bounds below FLOOR ||M||_F count as zero when comparing (see Comparison.rel_above)
 FLOOR = 1e-6
 KINDS = ("gaussian", "real", "ill", "rank_one", "nilpotent", "unitary", "scaled", "damped")
@@ -85,7 +92,13 @@ def structure(cls: str, rng: np.random.Generator) -> list[list[int]]:
         blocks.append([int(rng.integers(2, 4))] * 2)
         rng.shuffle(blocks)
         return blocks
-    raise ValueError(f"class {cls!r}: must be one of {CLASSES}")
+    if cls == LARGE:
+        blocks = [[-int(rng.integers(2, 4)), 0] for _ in range(int(rng.integers(2, 4)))]
+        p = int(rng.integers(2, 4))
+        blocks += [[p, p], [int(rng.integers(2, 4)), int(rng.integers(3, 10))]]
+        rng.shuffle(blocks)
+        return blocks
+    raise ValueError(f"class {cls!r}: must be one of {(*CLASSES, LARGE)}")
 
 
 def _unitary(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -162,7 +175,7 @@ def shape_of(blocks: list[list[int]]) -> tuple[int, int]:
 def cases(cls: str, count: int, seed: int, per_structure: int = 8) -> list[Case]:
     """``count`` random matrices of a class, in stacks of ``per_structure`` sharing a
     structure, every kind in turn."""
-    rng = np.random.default_rng([seed, CLASSES.index(cls)])
+    rng = np.random.default_rng([seed, (*CLASSES, LARGE).index(cls)])
     out = []
     made = 0
     while made < count:
@@ -176,16 +189,18 @@ def cases(cls: str, count: int, seed: int, per_structure: int = 8) -> list[Case]
 
 def class_stack(cls: str, n_omega: int = 1000, seed: int = 0) -> tuple[list[list[int]], np.ndarray]:
     """The class's timing problem: a fixed structure and the response of a lightly damped
-    system at ``n_omega`` frequencies from 0.1 to 100 rad/s."""
+    system at ``n_omega`` frequencies from 0.1 to 100 rad/s (``LARGE``: the eosat study's
+    robust-performance structure)."""
     fixed = {
         "real": [[-1, 0], [-1, 0], [-1, 0]],
         "complex": [[1, 1], [1, 1], [1, 1], [1, 1]],
         "repeated": [[-2, 0], [2, 0], [1, 1]],
         "full": [[2, 2], [2, 1], [1, 2]],
         "mixed": [[-1, 0], [1, 1], [2, 2], [-1, 0]],
+        LARGE: [[-3, 0], [-3, 0], [-3, 0], [3, 3], [3, 9]],
     }[cls]
     omega = np.logspace(-1, 2, n_omega)
-    return fixed, damped_stack(shape_of(fixed), omega, seed + CLASSES.index(cls))
+    return fixed, damped_stack(shape_of(fixed), omega, seed + (*CLASSES, LARGE).index(cls))
 
 
 def ab13md_structure(blocks: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:

@@ -432,3 +432,36 @@ def test_a_row_of_a_stack_is_bounded_as_tightly_as_alone_where_the_warm_start_mi
         assert b.upper[row] <= reference * (1 + 1e-3), (row, b.upper[row], reference)
     alone = mu(M[peak], blocks)
     assert abs(b.upper[peak] - alone.upper) <= 1e-4 * alone.upper
+
+
+def test_rows_of_a_large_structure_far_below_its_peak_are_within_0_1_percent_of_ab13md():
+    """The same 40 frequencies of the eosat study's LQR robust-performance stack (N = 21, an
+    18-state satellite's LFT: three real scalars repeated 3 times, a complex 3 x 3 and a 3 x 9
+    full block), every row this time, not only those near the peak: issue 11 asks for the upper
+    bound within 0.1 % of AB13MD's on every structure AB13MD accepts (it solves the same D-G
+    problem on the split structure, whose scalings are among the repeated blocks' diagonal
+    ones). Rows 22, 27 and 28 of the stack were 9.7 %, 5.2 % and 0.7 % above it, rows 21 and 24
+    alone 1.2 % and 7.7 %: the full Hermitian layout's stages (too large for Dinkelbach's
+    method, K = 56) stopped above what the diagonal scalings prove, and the diagonal solve
+    itself (K = 20) stalled up to 4.1 % above AB13MD without Dinkelbach's method. AB13MD's
+    bound is checked against its own certificate, on the rows that failed (AB13MD takes about
+    0.6 s a matrix at this size; the whole stack's mu 0.18 s a row)."""
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("slycot")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import mu_classes
+
+    path = Path(__file__).resolve().parents[1] / "data" / "mu" / "eosat_lqr_rp_rows40_80.npz"
+    M = np.load(path)["M"]
+    blocks = [[-3, 0], [-3, 0], [-3, 0], [3, 3], [3, 9]]
+    b = mu(M, blocks)
+    assert np.all(b.lower <= b.upper)
+    for row in (21, 22, 24, 27, 28):
+        reference, certified = mu_classes.ab13md_bound(M[row], blocks)
+        assert certified
+        assert b.upper[row] <= reference * (1 + 1e-3), (row, b.upper[row], reference)
+        if row in (21, 24):
+            alone = mu(M[row], blocks)
+            assert alone.lower <= alone.upper <= reference * (1 + 1e-3), (row, alone.upper)

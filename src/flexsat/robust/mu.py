@@ -156,7 +156,12 @@ _REAL_LOOSE = 0.1
 # (relative, on mu) of their lower bound skip the smoothing and the method of centres (so that
 # no bound ends looser than those stages would make it by more than this)
 _DINKELBACH_GAP = 1e-5
-_DINKELBACH_SIZE = 100_000
+# K^2 N^2 (K the D and G parameters of an N x N layout) up to which Dinkelbach's dense Newton
+# systems are used: the diagonal layout of the eosat study's robust-performance structure (N =
+# 21, K = 20: 1.76e5) fits, where without them its rows ended up to 4.1 % above AB13MD's bound
+# (the smoothing and the method of centres stalled); its full Hermitian layout (K = 56) and a
+# drive angle's 8 x 8 repeated block (K = 136) do not
+_DINKELBACH_SIZE = 200_000
 # the cluster stage on the final diagonal layout: the rows its first SQP round leaves get
 # Dinkelbach's method, _CLUSTER_LEVELS levels a round for at most _CLUSTER_ROUNDS rounds, each
 # followed by the dual test with the best multiplier on the top pair
@@ -1108,7 +1113,7 @@ def _bounds(
                 if np.all(_off_diagonal(c[0][left]) == 0) and np.all(_off_diagonal(c[1][left]) == 0)
             ]
             _escape(Ms, first, left, diagonal, lower, tol, add_candidate)
-    if dinkelbach and not basis.diagonal:
+    if (dinkelbach or small_diagonal) and not basis.diagonal:
         # the diagonal scalings are among the full ones, so the full bound should never end
         # above the diagonal solve's: where no certificate proves the full solve optimal, nor
         # the diagonal layout before it optimal among diagonal scalings, and a gap is left,
@@ -1116,10 +1121,13 @@ def _bounds(
         # diagonal layout leaves out) joins the candidates. (A repeated real and a repeated
         # complex scalar of 3, entries from 1e-7 to 6e3, issue 11's mu_classes seed 12 case
         # 366: every full-layout stage stalled near 18.7, the diagonal layout at 38.7, where
-        # the diagonal solve reaches AB13MD's 0.987.) Only where Dinkelbach's Newton systems
-        # are small, as for the method itself: on a drive angle repeated 8 times the full
-        # solve's rows are seldom proved, and the second solve doubled the CPU time of its
-        # robustness study (no bound moved).
+        # the diagonal solve reaches AB13MD's 0.987.) Also where only the diagonal layout's
+        # Newton systems are small: on the eosat study's robust-performance structure (N = 21,
+        # three real scalars repeated 3 times, a 3 x 3 complex and a 3 x 9 full block) the
+        # full layout's Newton, kink and centres stages stopped up to 9.7 % above AB13MD's
+        # bound, above the diagonal solve's, on rows far below the stack's peak. (On a drive
+        # angle repeated 8 times, whose full solve's rows are seldom proved, the robustness
+        # study's CPU time grew by 11 %, no bound moved.)
         # (the claims of those rows only: the lazy ones are formed where asked)
         open_ = np.flatnonzero(~trusted & ~stopped & ~diagonal_trusted)
         claims = np.min([_claims(c, open_) for _, _, c in candidates], axis=0, initial=np.inf)
