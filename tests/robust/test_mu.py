@@ -403,15 +403,11 @@ def test_lazy_sigma_max_claims_are_the_eager_ones():
         assert np.array_equal(a, b)
 
 
-def test_a_row_of_a_stack_is_bounded_as_tightly_as_alone_where_the_warm_start_misleads():
-    """40 frequencies of the eosat study's LQR robust-performance stack (`flexsat run
-    examples/eosat.toml`: N = 21, three real scalars repeated 3 times, a complex 3 x 3 and a
-    3 x 9 full block), around its peak (row 19). Inside the stack the diagonal layout's warm
-    start (scalings solved on every 8th row, interpolated) was worse there than Osborne's
-    balancing, and Newton's method stalled from it: 0.171450, 0.115 % above AB13MD's bound on
-    the same matrix (0.1712535), while the row alone, from the balancing, gives 0.171252. The
-    peak is what the study reports: every row within 10 % of the stack's peak must be within
-    0.1 % of AB13MD (issue 11), and the peak row within tol of its bound alone."""
+@pytest.fixture(scope="module")
+def eosat_rp_rows():
+    """40 frequencies of the eosat study's LQR robust-performance stack (stored), their
+    structure, mu of the stack (lower <= upper checked), and the benchmarks' mu_classes (AB13MD
+    as the reference)."""
     import sys
     from pathlib import Path
 
@@ -424,6 +420,21 @@ def test_a_row_of_a_stack_is_bounded_as_tightly_as_alone_where_the_warm_start_mi
     blocks = [[-3, 0], [-3, 0], [-3, 0], [3, 3], [3, 9]]
     b = mu(M, blocks)
     assert np.all(b.lower <= b.upper)
+    return M, blocks, b, mu_classes
+
+
+def test_a_row_of_a_stack_is_bounded_as_tightly_as_alone_where_the_warm_start_misleads(
+    eosat_rp_rows,
+):
+    """40 frequencies of the eosat study's LQR robust-performance stack (`flexsat run
+    examples/eosat.toml`: N = 21, three real scalars repeated 3 times, a complex 3 x 3 and a
+    3 x 9 full block), around its peak (row 19). Inside the stack the diagonal layout's warm
+    start (scalings solved on every 8th row, interpolated) was worse there than Osborne's
+    balancing, and Newton's method stalled from it: 0.171450, 0.115 % above AB13MD's bound on
+    the same matrix (0.1712535), while the row alone, from the balancing, gives 0.171252. The
+    peak is what the study reports: every row within 10 % of the stack's peak must be within
+    0.1 % of AB13MD (issue 11), and the peak row within tol of its bound alone."""
+    M, blocks, b, mu_classes = eosat_rp_rows
     peak = int(np.argmax(b.upper))
     assert peak == 19
     for row in np.flatnonzero(b.upper >= 0.9 * b.upper[peak]):
@@ -434,7 +445,9 @@ def test_a_row_of_a_stack_is_bounded_as_tightly_as_alone_where_the_warm_start_mi
     assert abs(b.upper[peak] - alone.upper) <= 1e-4 * alone.upper
 
 
-def test_rows_of_a_large_structure_far_below_its_peak_are_within_0_1_percent_of_ab13md():
+def test_rows_of_a_large_structure_far_below_its_peak_are_within_0_1_percent_of_ab13md(
+    eosat_rp_rows,
+):
     """The same 40 frequencies of the eosat study's LQR robust-performance stack (N = 21, an
     18-state satellite's LFT: three real scalars repeated 3 times, a complex 3 x 3 and a 3 x 9
     full block), every row this time, not only those near the peak: issue 11 asks for the upper
@@ -446,18 +459,7 @@ def test_rows_of_a_large_structure_far_below_its_peak_are_within_0_1_percent_of_
     itself (K = 20) stalled up to 4.1 % above AB13MD without Dinkelbach's method. AB13MD's
     bound is checked against its own certificate, on the rows that failed (AB13MD takes about
     0.6 s a matrix at this size; the whole stack's mu 0.18 s a row)."""
-    import sys
-    from pathlib import Path
-
-    pytest.importorskip("slycot")
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-    import mu_classes
-
-    path = Path(__file__).resolve().parents[1] / "data" / "mu" / "eosat_lqr_rp_rows40_80.npz"
-    M = np.load(path)["M"]
-    blocks = [[-3, 0], [-3, 0], [-3, 0], [3, 3], [3, 9]]
-    b = mu(M, blocks)
-    assert np.all(b.lower <= b.upper)
+    M, blocks, b, mu_classes = eosat_rp_rows
     for row in (21, 22, 24, 27, 28):
         reference, certified = mu_classes.ab13md_bound(M[row], blocks)
         assert certified
