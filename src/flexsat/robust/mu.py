@@ -256,7 +256,10 @@ def mu(
     Parameters
     ----------
     matrices : array_like, shape (n_out, n_in) or (..., n_out, n_in)
-        One matrix or a stack (for example a frequency response, frequency first).
+        One matrix or a stack (for example a frequency response, frequency first). Pass
+        the whole stack in one call: the stages work on every matrix at once, and a call has
+        a fixed cost of a few milliseconds (5-14 ms for one 5 x 5 matrix, 3-5x slycot's
+        AB13MD; a 1,000-frequency stack 8-17x faster than a loop of AB13MD calls, BENCHMARKS.md).
     blocks : array_like of int, shape (m, 2)
         Block structure in ``mussv``'s convention: ``[-r, 0]`` repeated real scalar,
         ``[r, 0]`` repeated complex scalar, ``[r, c]`` full complex r x c block.
