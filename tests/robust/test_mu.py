@@ -467,3 +467,31 @@ def test_rows_of_a_large_structure_far_below_its_peak_are_within_0_1_percent_of_
         if row in (21, 24):
             alone = mu(M[row], blocks)
             assert alone.lower <= alone.upper <= reference * (1 + 1e-3), (row, alone.upper)
+
+
+def test_the_drive_angle_studys_robust_performance_rows_are_within_0_1_percent_of_ab13md():
+    """Six frequencies of the robust-performance stack of benchmarks/configs/drive_angle.toml
+    (recorded from `flexsat robust`; structure [[-2, 0], [-8, 0], [3, 13]]: a hub inertia
+    repeated twice, a solar-array drive angle repeated 8 times, a 3 x 13 performance block, N =
+    23). Its diagonal layout (K = 21, K^2 N^2 = 2.3e5) was above the size at which Dinkelbach's
+    method ran, and the other stages stalled: as this stack, rows 0, 2 and 3 were 3.6 %, 5.6 %
+    and 15.3 % above AB13MD's bound (in the study's 40-row sample, up to 28 %; the study's own
+    peak was right, the neighbours' scalings lowered those rows). The upper bound must be
+    within 0.1 % of AB13MD's (issue 11), checked against AB13MD's own certificate."""
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("slycot")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import mu_classes
+
+    M = np.load(Path(__file__).resolve().parents[1] / "data" / "mu" / "drive_angle_rp_rows.npz")[
+        "M"
+    ]
+    blocks = [[-2, 0], [-8, 0], [3, 13]]
+    b = mu(M, blocks)
+    assert np.all(b.lower <= b.upper)
+    for row in range(len(M)):
+        reference, certified = mu_classes.ab13md_bound(M[row], blocks)
+        assert certified
+        assert b.upper[row] <= reference * (1 + 1e-3), (row, b.upper[row], reference)

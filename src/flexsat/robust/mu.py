@@ -157,11 +157,15 @@ _REAL_LOOSE = 0.1
 # no bound ends looser than those stages would make it by more than this)
 _DINKELBACH_GAP = 1e-5
 # K^2 N^2 (K the D and G parameters of an N x N layout) up to which Dinkelbach's dense Newton
-# systems are used: the diagonal layout of the eosat study's robust-performance structure (N =
-# 21, K = 20: 1.76e5) fits, where without them its rows ended up to 4.1 % above AB13MD's bound
-# (the smoothing and the method of centres stalled); its full Hermitian layout (K = 56) and a
-# drive angle's 8 x 8 repeated block (K = 136) do not
-_DINKELBACH_SIZE = 200_000
+# systems are used: with full Hermitian scalings _DINKELBACH_SIZE (the eosat study's
+# robust-performance structure, K = 56, N = 21, and a drive angle's 8 x 8 repeated block, K =
+# 136, are left to the other stages); with diagonal ones (AB13MD's problem, and the full solve's
+# guarantee not to end above it) _DINKELBACH_DIAGONAL_SIZE: without Dinkelbach's method the
+# diagonal solve stalled up to 4.1 % above AB13MD's bound on that eosat structure (K = 20: 1.76e5)
+# and up to 28 % on the drive-angle study's robust-performance structure ([[-2, 0], [-8, 0],
+# [3, 13]], K = 21, N = 23: 2.3e5), the smoothing and the method of centres stopped short
+_DINKELBACH_SIZE = 100_000
+_DINKELBACH_DIAGONAL_SIZE = 2_000_000
 # the cluster stage on the final diagonal layout: the rows its first SQP round leaves get
 # Dinkelbach's method, _CLUSTER_LEVELS levels a round for at most _CLUSTER_ROUNDS rounds, each
 # followed by the dual test with the best multiplier on the top pair
@@ -1162,8 +1166,10 @@ def _bounds(
 def _dinkelbach_fits(scalings: Scalings, N: int) -> bool:
     """Whether Dinkelbach's dense Newton systems are small for these scalings of N x N
     matrices: K^2 N^2 products per matrix and iteration (K the D and G parameters) at most
-    ``_DINKELBACH_SIZE``."""
-    return (scalings.n_d + scalings.n_g) ** 2 * N**2 <= _DINKELBACH_SIZE
+    ``_DINKELBACH_SIZE`` (full Hermitian scalings) or ``_DINKELBACH_DIAGONAL_SIZE`` (diagonal
+    ones)."""
+    limit = _DINKELBACH_DIAGONAL_SIZE if scalings.diagonal else _DINKELBACH_SIZE
+    return (scalings.n_d + scalings.n_g) ** 2 * N**2 <= limit
 
 
 def _decrement(tol: float) -> float:
