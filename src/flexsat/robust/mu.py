@@ -1132,9 +1132,10 @@ def _bounds(
         # Newton systems are small: on the eosat study's robust-performance structure (N = 21,
         # three real scalars repeated 3 times, a 3 x 3 complex and a 3 x 9 full block) the
         # full layout's Newton, kink and centres stages stopped up to 9.7 % above AB13MD's
-        # bound, above the diagonal solve's, on rows far below the stack's peak. (On a drive
-        # angle repeated 8 times, whose full solve's rows are seldom proved, the robustness
-        # study's CPU time grew by 11 %, no bound moved.)
+        # bound, above the diagonal solve's, on rows far below the stack's peak. (The
+        # drive-angle study, whose full solve's rows are seldom proved: with this and the
+        # diagonal layouts' size its CPU time grew from ~230 to ~410 s, no number of the study
+        # moved, and its robust-performance rows came down from up to 28 % above AB13MD.)
         # (the claims of those rows only: the lazy ones are formed where asked)
         open_ = np.flatnonzero(~trusted & ~stopped & ~diagonal_trusted)
         claims = np.min([_claims(c, open_) for _, _, c in candidates], axis=0, initial=np.inf)
