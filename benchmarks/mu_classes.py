@@ -15,7 +15,7 @@ Beyond those (``LARGE``, not in ``CLASSES``): ``large``, the size of a spacecraf
 performance channel, N = 9 to 21: two or three real scalars repeated 2 or 3 times (physical
 parameters), a complex square block of 2 or 3 and a non-square full block of 2-3 x 3-9 (the
 eosat study's robust-performance structure is one of them); its timing stack has 100
-frequencies (AB13MD takes up to ~0.6 s a matrix at this size).
+frequencies (AB13MD takes ~0.1 s a matrix at this size, flexsat's stack ~0.12 s a row).
 
 Matrix kinds (``KINDS``), for every class: complex Gaussian, real Gaussian, ill-conditioned
 (condition number 1e2 to 1e8), rank one, nilpotent, near a multiple of a unitary matrix (repeated
@@ -38,6 +38,7 @@ from fractions import Fraction
 
 import control
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from flexsat.robust import block_structure
 
@@ -238,7 +239,8 @@ def ab13md_bound(M: np.ndarray, blocks: list[list[int]]) -> tuple[float, bool]:
 
 def ab13md_loop(stack: np.ndarray, blocks: list[list[int]]) -> tuple[np.ndarray, float]:
     """AB13MD's upper bound at every matrix of ``stack`` (S, n_out, n_in), one cold call each,
-    and the CPU seconds (time.process_time) of those calls alone: the structure is prepared and
+    and the CPU seconds (time.process_time, BLAS at one thread as mu runs it) of those calls
+    alone: the structure is prepared and
     the stack padded once beforehand, as a user's loop would, and no certificate is checked (nan
     where AB13MD fails). The competitor's time in the stack benchmarks."""
     import time
@@ -251,13 +253,18 @@ def ab13md_loop(stack: np.ndarray, blocks: list[list[int]]) -> tuple[np.ndarray,
     if Z.shape[1:] == (1, 1) and itype[0] == 1:
         return np.where(Z[:, 0, 0].imag == 0, np.abs(Z[:, 0, 0]), 0.0), 0.0
     out = np.full(len(Z), np.nan)
-    t0 = time.process_time()
-    for k, z in enumerate(Z):
-        try:
-            out[k] = ab13md(z, nblock, itype)[0]
-        except Exception:  # slycot raises its own error classes on AB13MD's info codes
-            pass
-    return out, time.process_time() - t0
+    # BLAS at one thread, as mu runs it: at N = 21 AB13MD's CPU time with two OpenBLAS threads
+    # is twice its wall time, which is the same either way (30 rows of the large class stack:
+    # 5.7-6.0 s CPU, 2.9-3.0 s wall; one thread 3.0 s and 2.9-3.0 s); no change below N ~ 10
+    with threadpool_limits(1):
+        t0 = time.process_time()
+        for k, z in enumerate(Z):
+            try:
+                out[k] = ab13md(z, nblock, itype)[0]
+            except Exception:  # slycot raises its own error classes on AB13MD's info codes
+                pass
+        elapsed = time.process_time() - t0
+    return out, elapsed
 
 
 def _ab13md_certified(Z: np.ndarray, bound: float, d: np.ndarray, g: np.ndarray) -> bool:

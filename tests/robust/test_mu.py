@@ -457,8 +457,8 @@ def test_rows_of_a_large_structure_far_below_its_peak_are_within_0_1_percent_of_
     alone 1.2 % and 7.7 %: the full Hermitian layout's stages (too large for Dinkelbach's
     method, K = 56) stopped above what the diagonal scalings prove, and the diagonal solve
     itself (K = 20) stalled up to 4.1 % above AB13MD without Dinkelbach's method. AB13MD's
-    bound is checked against its own certificate, on the rows that failed (AB13MD takes about
-    0.6 s a matrix at this size; the whole stack's mu 0.18 s a row)."""
+    bound is checked against its own certificate, on the rows that failed (each AB13MD call
+    at this size costs about as much as a row of the stack's mu)."""
     M, blocks, b, mu_classes = eosat_rp_rows
     for row in (21, 22, 24, 27, 28):
         reference, certified = mu_classes.ab13md_bound(M[row], blocks)
