@@ -74,7 +74,7 @@ def _max_rel_above(upper: np.ndarray, reference: np.ndarray) -> float:
 
 def classes_report(cases: int, seeds: tuple[int, ...] = (0,)) -> dict:
     """Per class: random cases against AB13MD (``cases`` per seed of the generator), and the
-    timed 1,000-frequency stack."""
+    timed 1,000-frequency stack (100 frequencies for ``mu_classes.LARGE``)."""
     out = {}
     for cls in (*mu_classes.CLASSES, mu_classes.LARGE):
         runs = {seed: mu_classes.compare(cls, cases, seed=seed) for seed in seeds}

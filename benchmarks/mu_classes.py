@@ -240,9 +240,9 @@ def ab13md_bound(M: np.ndarray, blocks: list[list[int]]) -> tuple[float, bool]:
 def ab13md_loop(stack: np.ndarray, blocks: list[list[int]]) -> tuple[np.ndarray, float]:
     """AB13MD's upper bound at every matrix of ``stack`` (S, n_out, n_in), one cold call each,
     and the CPU seconds (time.process_time, BLAS at one thread as mu runs it) of those calls
-    alone: the structure is prepared and
-    the stack padded once beforehand, as a user's loop would, and no certificate is checked (nan
-    where AB13MD fails). The competitor's time in the stack benchmarks."""
+    alone: the structure is prepared and the stack padded once beforehand, as a user's loop
+    would, and no certificate is checked (nan where AB13MD fails). The competitor's time in the
+    stack benchmarks."""
     import time
 
     from slycot import ab13md
