@@ -1138,7 +1138,7 @@ def _bounds(
         # moved, and its robust-performance rows came down from up to 28 % above AB13MD.)
         # (the claims of those rows only: the lazy ones are formed where asked)
         open_ = np.flatnonzero(~trusted & ~stopped & ~diagonal_trusted)
-        claims = np.min([_claims(c, open_) for _, _, c in candidates], axis=0, initial=np.inf)
+        claims = np.min([c[open_] for _, _, c in candidates], axis=0, initial=np.inf)
         claimed = np.sqrt(np.maximum(claims, 0.0))
         with np.errstate(invalid="ignore"):
             wide = ~(claimed - lower[open_] <= tol * claimed)
@@ -1282,10 +1282,7 @@ def _cluster_stage(
             c = minimise_cluster(
                 M[r], basis, best.take(r), int(p), _KINK_TOL, _KINK_STEPS, tol, here.take(part)
             )
-            gain = c.bound < best_bound[r]
-            best.put(r[gain], c.frame.take(np.flatnonzero(gain)))
-            best_bound[r[gain]] = c.bound[gain]
-            best_eig.put(r[gain], c.eig.take(np.flatnonzero(gain)))
+            _keep_better(r, c.frame, c.bound, c.eig, best, best_bound, best_eig)
             # (the dual test on the converged rows only: the others are not settled whatever
             # it says, and each row's test is its own)
             conv = np.flatnonzero(c.converged)
@@ -1304,10 +1301,7 @@ def _cluster_stage(
         # where the pair should split (an indefinite multiplier) or the SQP did not settle:
         # Newton's method without the kink test from the better point
         r = minimise_bound(M[rows], basis, best.take(rows), _decrement(tol), steps, _SPLIT)
-        gain = r.bound < best_bound[rows]
-        best.put(rows[gain], r.frame.take(np.flatnonzero(gain)))
-        best_bound[rows[gain]] = r.bound[gain]
-        best_eig.put(rows[gain], r.eig.take(np.flatnonzero(gain)))
+        _keep_better(rows, r.frame, r.bound, r.eig, best, best_bound, best_eig)
         # on the final layout its convergence settles a row only where the dual test proves it:
         # near a face of the cone (a D entry 1e-6 of the largest) the bound's derivatives
         # vanish with D and Newton's test passes far above the optimum (issue 11's seed 13 case
@@ -1328,10 +1322,7 @@ def _cluster_stage(
         found, found_bound, _, last, s, found_eig = _kink_stage(
             M[rows], basis, best.take(rows), tol, steps, _SMOOTHING_KINK
         )
-        gain = found_bound < best_bound[rows]
-        best.put(rows[gain], found.take(np.flatnonzero(gain)))
-        best_bound[rows[gain]] = found_bound[gain]
-        best_eig.put(rows[gain], found_eig.take(np.flatnonzero(gain)))
+        _keep_better(rows, found, found_bound, found_eig, best, best_bound, best_eig)
         # the smoothed optimum's own dual: its softmax weights on the top eigenvectors make
         # every derivative vanish there, so the dual test proves the bound to about s log N
         eig = evaluate(M[rows], last)
@@ -1343,6 +1334,25 @@ def _cluster_stage(
         Y = (w / np.sum(w, axis=1, keepdims=True))[:, :, None] * np.eye(p)
         settled[rows] = proved(M[rows], basis, last, eig, Y.astype(complex), tol, best_bound[rows])
     return best, best_bound, settled, best_eig
+
+
+def _keep_better(
+    rows: np.ndarray,
+    found: Frame,
+    found_bound: np.ndarray,
+    found_eig: Eigen,
+    best: Frame,
+    best_bound: np.ndarray,
+    best_eig: Eigen,
+) -> None:
+    """Where a stage's points ``found`` on ``rows`` (their certified bounds on mu^2 and
+    decompositions) are below ``best_bound[rows]``, they become the rows' best (in place on
+    ``best``, ``best_bound`` and ``best_eig``)."""
+    gain = found_bound < best_bound[rows]
+    kept = np.flatnonzero(gain)
+    best.put(rows[gain], found.take(kept))
+    best_bound[rows[gain]] = found_bound[gain]
+    best_eig.put(rows[gain], found_eig.take(kept))
 
 
 def _unmet(
@@ -1391,10 +1401,7 @@ def _by_dinkelbach(
         _, D, G = minimise_by_dinkelbach(M[rows], basis, D0, G0, lower(rows), tol, _CLUSTER_LEVELS)
         at = frame_from(D, G, basis)
         eig = evaluate(M[rows], at)
-        gain = eig.certified < best_bound[rows]
-        best.put(rows[gain], at.take(np.flatnonzero(gain)))
-        best_bound[rows[gain]] = eig.certified[gain]
-        best_eig.put(rows[gain], eig.take(np.flatnonzero(gain)))
+        _keep_better(rows, at, eig.certified, eig, best, best_bound, best_eig)
         # (a multiplier's bound holds whatever the point: it proves the better bound kept)
         shown = pair_proved(M[rows], basis, at, eig, tol, best_bound[rows])
         settled[rows[shown]] = True
@@ -1436,7 +1443,7 @@ def _escape(
     complex 2, real 3), diagonal scalings, ended at 115.3 in it, 2.5 times AB13MD's 45.70;
     32.38 now.
     """
-    claims = np.array([_claims(c, rows) for _, _, c in candidates])
+    claims = np.array([c[rows] for _, _, c in candidates])
     claims = np.where(np.isfinite(claims), claims, np.inf)
     pick = np.argmin(claims, axis=0)
     D0, G0 = np.empty((2, rows.size, *M.shape[1:]), complex)
@@ -1510,10 +1517,7 @@ def _kink_stage(
             terms=terms,
         )
         current.put(rows, r.frame)
-        gain = r.bound < best_bound[rows]
-        best.put(rows[gain], r.frame.take(np.flatnonzero(gain)))
-        best_bound[rows[gain]] = r.bound[gain]
-        best_eig.put(rows[gain], r.eig.take(np.flatnonzero(gain)))
+        _keep_better(rows, r.frame, r.bound, r.eig, best, best_bound, best_eig)
         # a stage that did not converge goes on at the same smoothing (a point handed on
         # unconverged may stop the continuation 1 % above the minimum)
         done = r.converged | (retries[rows] >= _SMOOTHING_RETRIES)
@@ -1586,11 +1590,6 @@ class _GramClaim:
             floor = rq - _FLOOR_ROOM * trace
         self._floor = np.where(np.isfinite(floor), floor, -np.inf)
         return self._floor
-
-
-def _claims(claim: np.ndarray | _GramClaim, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
-    """A candidate's claims of some rows (formed where lazy)."""
-    return claim[rows]
 
 
 def _off_diagonal(X: np.ndarray) -> np.ndarray:
@@ -1681,7 +1680,7 @@ def _warm_start(
         top = eig.lam[:, -1]
         # (the balancing's bound formed only where the interpolated one is above its floor)
         doubt = np.flatnonzero(~(top <= osborne_bound.floor()))
-        rows = doubt[~(top[doubt] <= _claims(osborne_bound, doubt))]
+        rows = doubt[~(top[doubt] <= osborne_bound[doubt])]
         if rows.size:
             warm.put(rows, osborne.take(rows))
             eig.put(rows, evaluate(M[rows], osborne.take(rows)))
