@@ -56,6 +56,7 @@ from __future__ import annotations
 import decimal
 import functools
 import itertools
+import math
 from collections.abc import Callable
 from fractions import Fraction
 
@@ -752,8 +753,6 @@ def _two_scalars_one(M: np.ndarray) -> tuple[float, tuple[float, float]] | None:
 
 def _rational_sqrt(v: Fraction) -> Fraction | None:
     """The square root of v > 0 where it is rational, else None."""
-    import math
-
     n, d = math.isqrt(v.numerator), math.isqrt(v.denominator)
     if n * n == v.numerator and d * d == v.denominator:
         return Fraction(n, d)
