@@ -1,13 +1,40 @@
-"""Shared fixtures."""
+"""Shared fixtures, and the CPU code paths of every test process (``tests/cpu_paths.py``)."""
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
 
+
+def _pin_cpu_paths():
+    """The same OpenBLAS and numpy kernels on every machine (``tests/cpu_paths.py``): set
+    before numpy loads, in this process and so in the ones it starts; returns the module."""
+    if "numpy" in sys.modules:
+        raise RuntimeError(
+            "numpy was imported before tests/conftest.py could pin its CPU code paths "
+            "(tests/cpu_paths.py); a plugin that imports numpy must come after it"
+        )
+    path = Path(__file__).resolve().parent / "cpu_paths.py"
+    spec = importlib.util.spec_from_file_location("cpu_paths", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.pin()
+    return module
+
+
+_CPU_PATHS = _pin_cpu_paths()
+
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
+
+
+@pytest.fixture
+def cpu_paths():
+    """``tests/cpu_paths.py`` as this process pinned it."""
+    return _CPU_PATHS
 
 
 @pytest.fixture

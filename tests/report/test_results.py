@@ -12,8 +12,10 @@ This reuses the runs of ``tests/report/test_run.py`` (one per example per sessio
 (its 39-state observer-based loop) takes about 45 s on 2 idle cores (2026-12-24).
 
 The numbers hold in the test environment that ``constraints.txt`` pins (the README's test
-command): another numpy, scipy or python-control moves them at rounding, orders eigenvalues
-differently or picks another of the equally good YT gains. Update both together.
+command), on the CPU code paths that ``tests/cpu_paths.py`` pins (the same OpenBLAS and numpy
+kernels on every x86-64 machine with AVX2): another numpy, scipy or python-control, or another
+CPU's kernels, moves them at rounding, orders eigenvalues differently or picks another of the
+equally good YT gains. Update both together.
 """
 
 from __future__ import annotations
@@ -110,3 +112,20 @@ def unpinned() -> list[str]:
 def test_the_test_environment_is_the_pinned_one():
     # the stored results hold in this environment only (see the module docstring)
     assert unpinned() == [], "install with the README's test command (-c constraints.txt)"
+
+
+def test_the_cpu_code_paths_are_the_pinned_ones(cpu_paths):
+    # and on these kernels (tests/cpu_paths.py, pinned by tests/conftest.py before numpy loads):
+    # OpenBLAS's Haswell ones, numpy's loops up to X86_V3, whatever the machine's CPU
+    import os
+
+    import numpy as np
+    from threadpoolctl import threadpool_info
+
+    if not cpu_paths.pin():
+        pytest.skip("not an x86-64 machine with AVX2 and FMA: the stored numbers may differ")
+    assert {key: os.environ.get(key) for key in cpu_paths.PINS} == cpu_paths.PINS
+    openblas = [info for info in threadpool_info() if info["internal_api"] == "openblas"]
+    assert {info["architecture"] for info in openblas} == {"Haswell"}
+    features = np._core._multiarray_umath.__cpu_features__
+    assert features["X86_V3"] and not features["X86_V4"]

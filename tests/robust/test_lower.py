@@ -72,9 +72,17 @@ def test_two_mass_spring_reaches_the_true_value_at_the_critical_frequency():
     bounds = mu(M, [[-1, 0]] * 3)
     assert bounds.lower == pytest.approx(1 / 2.886359369, rel=1e-8)
     assert bounds.lower >= true_mu * (1 - 2e-3)
-    # elsewhere mu = 0.2: only m1 = 0 (or m2 = 0) with k = 0 makes the loop singular
+    # elsewhere mu = 0.2: only m1 = 0 (or m2 = 0) with k = 0 makes the loop singular. There the
+    # zero set of det(I - M diag(d)) holds the line d1 = d3 = -5 for every d2 (mpmath at 60
+    # digits, on these very matrices: roots at d1 = d3 = -5 to 1e-16 for d2 = -4.45 and -5), a
+    # minimiser that is not isolated (and M, entries from 1e-6 to 8e3, is singular: cond 2e20),
+    # so the computed candidate is accurate to a few sqrt(eps) (1.5e-8) relative, not to eps:
+    # 1e-9 from 0.2 where this test was written, 6.7e-8 on a machine without AVX-512 (its BLAS
+    # kernels round otherwise). The certified upper bound is never below the true value.
     near = mu(frequency_response(two_mass_spring(), np.array([500.0, 650.0])), [[-1, 0]] * 3)
-    assert np.allclose(near.lower, 0.2, rtol=1e-9)
+    assert np.allclose(near.lower, 0.2, rtol=1e-6)
+    assert np.allclose(near.upper, 0.2, rtol=1e-6)
+    assert np.all(near.upper >= 0.2 * (1 - 1e-12))
     assert abs(OMEGA_STAR - TWO_MASS_SPRING_FREQUENCY) < 1e-4
 
 

@@ -241,15 +241,20 @@ def test_docstring_example_runs():
 
 
 def test_neighbour_polish_of_the_certificates_is_right_and_tighter(monkeypatch):
-    """Repeated real scalars with full Hermitian D, G, where a solve can stop above the
-    optimum: the margin with each point's bound also tried with its neighbours' certificates is
-    tighter than without (measured: lower bound 0.03488 against 0.02191, upper 0.03492 for
-    both, so the gap falls from 37 % to 0.1 %), and it is right: every closed loop of the box of
-    that size is stable (a grid of the two parameters, vertices included). The solves that stop
-    above the optimum are those of mu without Dinkelbach's method (robust.gevp), which is off
-    for that comparison, and so is the certificate over frequency intervals for two real
-    parameters (robust.paircert); with both (the default) the margin is as tight."""
-    import importlib
+    """Repeated real scalars with full Hermitian D, G. A solve that stops above the optimum
+    leaves a loose certificate at its frequency, and the sweep also tries its neighbours'
+    certificates there (``_Sweep._polish``). Where a solve stalls depends on rounding: with
+    Dinkelbach's method off, this loop's solves stalled on one machine (margin lower bound
+    0.02191 without the polish, 0.03488 with it) and not on another, one without AVX-512. So the
+    stall is made here: mu's certificate at every fifth frequency of each call moved halfway to
+    the identity (D) and G halved, a valid and looser certificate. With the polish the margin's
+    lower bound is more than twice the one without (measured: 0.0243 against 0.0079; the
+    default 0.03488), the upper bound is the same, and every margin is right: each upper bound
+    verified by a closed-loop pole on j omega, and every closed loop of the box of the default
+    margin's lower bound is stable (a grid of the two parameters, vertices included). The
+    certificate over frequency intervals for two real parameters (robust.paircert), which
+    would prove the margin without the D-G certificates, is off for the comparison."""
+    import dataclasses
 
     from flexsat.robust import margin as margin_module
 
@@ -258,22 +263,31 @@ def test_neighbour_polish_of_the_certificates_is_right_and_tighter(monkeypatch):
     blocks = [[-3, 0], [-2, 0]]
     default = robust_stability_margin(system, blocks)
     _assert_verified(default, system)
-    monkeypatch.setattr(importlib.import_module("flexsat.robust.mu"), "_DINKELBACH_SIZE", 0)
-    # the D-G certificates alone (two real parameters: paircert would prove the margin without
-    # them, on both sides of the comparison)
     monkeypatch.setattr(margin_module, "_pair_certificate", lambda *args: None)
+    solved = margin_module.mu
+
+    def stalled(M, blocks, **options):
+        bounds = solved(M, blocks, **options)
+        N = M.shape[-1]
+        loose = np.arange(M.shape[0]) % 5 == 1
+        D, G = bounds.D.copy(), bounds.G.copy()
+        size = np.real(np.einsum("sii->s", D[loose]))[:, None, None] / N
+        D[loose] = 0.5 * (D[loose] + size * np.eye(N))
+        G[loose] *= 0.5
+        return dataclasses.replace(bounds, D=D, G=G)
+
+    monkeypatch.setattr(margin_module, "mu", stalled)
     polished = robust_stability_margin(system, blocks)
     _assert_verified(polished, system)
-    monkeypatch.setattr(margin_module._Sweep, "_polish", lambda self, passes=8: None)
+    monkeypatch.setattr(margin_module._Sweep, "_polish", lambda self: None)
     plain = robust_stability_margin(system, blocks)
-    lower, upper = polished.margin_bounds
-    assert lower >= 1.3 * plain.margin_bounds[0]
-    assert upper == pytest.approx(plain.margin_bounds[1]) and polished.gap <= 1e-2
-    assert default.margin_bounds[0] >= lower * (1 - 1e-6) and default.gap <= 1e-2
-    monkeypatch.undo()
-    monkeypatch.setattr(margin_module._Sweep, "_polish", lambda self, passes=8: None)
-    unpolished = robust_stability_margin(system, blocks)
-    assert unpolished.margin_bounds[0] >= lower * (1 - 1e-6) and unpolished.gap <= 1e-2
+    _assert_verified(plain, system)
+    lower = default.margin_bounds[0]
+    assert polished.margin_bounds[0] >= 2 * plain.margin_bounds[0]
+    assert polished.margin_bounds[0] <= lower * (1 + 1e-6)
+    for result in (polished, plain):
+        assert result.margin_bounds[1] == pytest.approx(default.margin_bounds[1], rel=1e-9)
+    assert default.gap <= 1e-2
     axis = np.linspace(-1.0, 1.0, 11)
     grid = np.array(np.meshgrid(axis, axis)).reshape(2, -1).T * lower * (1 - 1e-9)
     deltas = [np.diag(np.r_[np.full(3, a), np.full(2, b)]) for a, b in grid]

@@ -7,12 +7,14 @@ Run from the repository root, with the code whose results are to become the refe
 
 Each example's ``flexsat run examples/<name>.toml --json`` is run in a fresh interpreter and its
 ``results.json`` stored here as ``<name>.json``, without what changes from run to run (the
-``run`` block: date, timings, versions, paths; and the table of step timings). Regenerate only
-for an intended change of the numbers, and say in the commit message which numbers moved and why.
+``run`` block: date, timings, versions, paths; and the table of step timings), on the CPU code
+paths the tests pin (``tests/cpu_paths.py``). Regenerate only for an intended change of the
+numbers, and say in the commit message which numbers moved and why.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -38,8 +40,19 @@ def stable_part(results: dict[str, Any]) -> dict[str, Any]:
     return kept
 
 
+def pin_cpu_paths() -> dict[str, str]:
+    """The test environment's OpenBLAS and numpy kernels (``tests/cpu_paths.py``) for the runs
+    started from here, as the tests have them; returns what was set."""
+    spec = importlib.util.spec_from_file_location("cpu_paths", ROOT / "tests" / "cpu_paths.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.pin()
+
+
 def regenerate(name: str) -> Path:
-    """Run ``flexsat run`` on ``examples/<name>.toml`` and store its results here."""
+    """Run ``flexsat run`` on ``examples/<name>.toml`` (on the tests' CPU code paths) and store
+    its results here."""
+    pin_cpu_paths()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "report"
         command = [
