@@ -3,10 +3,26 @@ cases are in test_published.py)."""
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from flexsat.robust import BlockStructureError, mu
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = ROOT / "tests" / "data" / "mu"
+
+
+@pytest.fixture(scope="module")
+def mu_classes():
+    """The benchmarks' mu_classes: AB13MD as the reference (skipped without slycot)."""
+    pytest.importorskip("slycot")
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import mu_classes
+
+    return mu_classes
 
 
 def _random(rng, count, n):
@@ -275,9 +291,7 @@ def test_full_hermitian_scalings_are_never_looser_than_diagonal_ones():
     diagonal scalings reach 0.9928, the diagonal solve's cluster stage (Dinkelbach's levels)
     0.8875; the full solve now runs that stage too where its full layout stalled. Both
     certified: each bound passes the LMI with its own D, G (numpy's eigvalsh)."""
-    from pathlib import Path
-
-    M = np.load(Path(__file__).resolve().parents[1] / "data" / "mu" / "drive_angle_rs_26.4687.npy")
+    M = np.load(DATA / "drive_angle_rs_26.4687.npy")
     blocks = [[-2, 0], [-8, 0]]
     # (the D-G solver: with eigenvalues=True this structure takes the exact path, realpair)
     full = mu(M, blocks, eigenvalues=False)
@@ -291,7 +305,9 @@ def test_full_hermitian_scalings_are_never_looser_than_diagonal_ones():
         assert top <= 1e-9 * np.linalg.norm(bounds.D, 2)
 
 
-def test_the_full_solve_never_ends_above_the_diagonal_one_on_a_scaled_repeated_scalar():
+def test_the_full_solve_never_ends_above_the_diagonal_one_on_a_scaled_repeated_scalar(
+    mu_classes,
+):
     """A repeated real scalar of 3 beside a repeated complex one of 3, M with entries from
     1e-7 to 6e3 (issue 11: benchmarks/mu_classes.py, repeated class, seed 12, case 366, stored):
     every stage of the full Hermitian solve stalled near 18.7, while the diagonal solve reaches
@@ -299,15 +315,7 @@ def test_the_full_solve_never_ends_above_the_diagonal_one_on_a_scaled_repeated_s
     The full scalings contain the diagonal ones, so the full bound must not end above the
     diagonal one (to tol), nor above AB13MD's by more than the issue's 0.1 %; both certified
     by their own D, G."""
-    pytest.importorskip("slycot")
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[2]
-    sys.path.insert(0, str(root / "benchmarks"))
-    import mu_classes
-
-    M = np.load(root / "tests" / "data" / "mu" / "repeated_scaled_seed12_case366.npy")
+    M = np.load(DATA / "repeated_scaled_seed12_case366.npy")
     blocks = [[-3, 0], [3, 0]]
     reference, certified = mu_classes.ab13md_bound(M, blocks)
     assert certified
@@ -323,20 +331,33 @@ def test_the_full_solve_never_ends_above_the_diagonal_one_on_a_scaled_repeated_s
         assert np.linalg.eigvalsh(bounds.D)[0] > 0
 
 
-def test_tol_is_the_accuracy_of_both_bounds():
+def test_a_large_nilpotent_case_whose_cluster_stage_stalled_is_as_tight_as_ab13md(mu_classes):
+    """Issue 11's large class, mu_classes seed 64 case 292 (found on a machine without AVX-512;
+    seeds 61-63 had passed): a nilpotent 19 x 12 M, three real scalars repeated 3 times, a 2 x 9
+    and a 2 x 2 complex block and a real scalar repeated twice. The diagonal solve (the final
+    layout of ``scalings="diagonal"``, and the full solve's safety net) stopped at 19.10, 59 %
+    above AB13MD's certified 12.006 and 37 % above its own lower bound 12.005: the cluster stage
+    from Newton's point stalled at 0.0813 ||M||, the centres at 0.0569, the optimum 0.0358. The
+    cluster stage again from the centres' point reaches it. Both bounds certified by their own
+    D, G."""
+    M = np.load(DATA / "large_nilpotent_seed64_case292.npy")
+    blocks = [[-3, 0], [-3, 0], [2, 9], [2, 2], [-2, 0]]
+    reference, certified = mu_classes.ab13md_bound(M, blocks)
+    assert certified and reference == pytest.approx(12.005868, rel=1e-6)
+    for scalings in ("full", "diagonal"):
+        bounds = mu(M, blocks, scalings=scalings)
+        assert float(bounds.upper) <= reference * (1 + 1e-3), scalings
+        assert 0 <= float(bounds.lower) <= float(bounds.upper)
+        assert float(bounds.upper) - float(bounds.lower) <= 1e-4 * float(bounds.upper)
+
+
+def test_tol_is_the_accuracy_of_both_bounds(mu_classes):
     """``tol`` governs the lower bound too (issue 11): no stage refines a matrix past it, and a
     smaller tol refines both bounds. On every 10th matrix of the mixed class stack, the
     matrices where the D-G bound is mu (the gap closes below 1e-8 at tol = 1e-8): at the
     default tol 1e-4 each gap is within it (not driven to 1e-9 as before), at 1e-8 the median
     gap is far smaller, and each run's bounds bracket the other's (both are certified: an
     upper bound by its D, G; a lower one by its perturbation)."""
-    import sys
-    from pathlib import Path
-
-    pytest.importorskip("slycot")
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-    import mu_classes
-
     blocks, stack = mu_classes.class_stack("mixed")
     M = stack[::10]
     fine = mu(M, blocks, tol=1e-8)
@@ -404,19 +425,11 @@ def test_lazy_sigma_max_claims_are_the_eager_ones():
 
 
 @pytest.fixture(scope="module")
-def eosat_rp_rows():
+def eosat_rp_rows(mu_classes):
     """40 frequencies of the eosat study's LQR robust-performance stack (stored), their
     structure, mu of the stack (lower <= upper checked), and the benchmarks' mu_classes (AB13MD
     as the reference)."""
-    import sys
-    from pathlib import Path
-
-    pytest.importorskip("slycot")
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-    import mu_classes
-
-    path = Path(__file__).resolve().parents[1] / "data" / "mu" / "eosat_lqr_rp_rows40_80.npz"
-    M = np.load(path)["M"]
+    M = np.load(DATA / "eosat_lqr_rp_rows40_80.npz")["M"]
     blocks = [[-3, 0], [-3, 0], [-3, 0], [3, 3], [3, 9]]
     b = mu(M, blocks)
     assert np.all(b.lower <= b.upper)
@@ -469,7 +482,9 @@ def test_rows_of_a_large_structure_far_below_its_peak_are_within_0_1_percent_of_
             assert alone.lower <= alone.upper <= reference * (1 + 1e-3), (row, alone.upper)
 
 
-def test_the_drive_angle_studys_robust_performance_rows_are_within_0_1_percent_of_ab13md():
+def test_the_drive_angle_studys_robust_performance_rows_are_within_0_1_percent_of_ab13md(
+    mu_classes,
+):
     """Six frequencies of the robust-performance stack of benchmarks/configs/drive_angle.toml
     (recorded from `flexsat robust`; structure [[-2, 0], [-8, 0], [3, 13]]: a hub inertia
     repeated twice, a solar-array drive angle repeated 8 times, a 3 x 13 performance block, N =
@@ -478,16 +493,7 @@ def test_the_drive_angle_studys_robust_performance_rows_are_within_0_1_percent_o
     and 15.3 % above AB13MD's bound (in the study's 40-row sample, up to 28 %; the study's own
     peak was right, the neighbours' scalings lowered those rows). The upper bound must be
     within 0.1 % of AB13MD's (issue 11), checked against AB13MD's own certificate."""
-    import sys
-    from pathlib import Path
-
-    pytest.importorskip("slycot")
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-    import mu_classes
-
-    M = np.load(Path(__file__).resolve().parents[1] / "data" / "mu" / "drive_angle_rp_rows.npz")[
-        "M"
-    ]
+    M = np.load(DATA / "drive_angle_rp_rows.npz")["M"]
     blocks = [[-2, 0], [-8, 0], [3, 13]]
     b = mu(M, blocks)
     assert np.all(b.lower <= b.upper)

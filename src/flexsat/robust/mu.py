@@ -1074,6 +1074,9 @@ def _bounds(
             return (found, *add_candidate(rows, *_composed(at, Dc, Gc), found))
 
         rows = hard
+        # each row's best point of the centres (its certified bound on mu^2, D and G)
+        centred = np.full(S, np.inf)
+        centred_D, centred_G = identity.copy(), np.zeros_like(Ms)
         for k in range(2):
             if k == 0:
                 at = frame.take(rows)
@@ -1083,12 +1086,28 @@ def _bounds(
                 g0 = np.zeros((rows.size, basis.n_g))
             found, D, G = by_centres(basis, at, g0, rows)
             proof = _certify(Ms[rows], D[rows], G[rows], found)
+            gain = proof < centred[rows]
+            better = rows[gain]
+            centred[better] = proof[gain]
+            centred_D[better], centred_G[better] = D[better], G[better]
             reached = np.sqrt(np.maximum(proof, 0.0))
             stopped[rows[proof <= cap[rows]]] = True
             rows = rows[(reached - lower[rows] > tol * reached) & ~stopped[rows]]
             if rows.size == 0:
                 break
         left = rows
+        if rows.size and basis.diagonal and dinkelbach:
+            # and the cluster stage again (its Dinkelbach rounds) from the centres' best point,
+            # where a gap is left: from Newton's point it can stop far above the optimum, which
+            # the centres approach (issue 11's large class, mu_classes seed 64 case 292, a
+            # nilpotent 19 x 12 M with three real scalars repeated 3 times, split: the cluster
+            # stage from Newton's point 0.0813 of ||M||, the centres 0.0569, AB13MD's 0.0358)
+            gapped = rows[np.isfinite(centred[rows])]
+            if gapped.size:
+                at = frame_from(centred_D[gapped], centred_G[gapped], basis)
+                meet = functools.partial(_rows_of, lower_of, gapped)
+                found, found_bound, _, _ = _cluster_stage(Ms[gapped], basis, at, tol, steps, meet)
+                add_candidate(gapped, *_normalised(*found.matrices()), found_bound)
         if rows.size and not basis.diagonal:
             # and the centres among diagonal scalings, from the diagonal layout's point: with
             # a large repeated real scalar the full ones can stop far above the optimum
