@@ -37,19 +37,36 @@ def test_the_folder_stays_locked_while_the_summary_is_written(tmp_path) -> None:
     run_campaign(make_spec(), tmp_path, resume=True, progress_mode="silent")
 
 
-def test_a_second_resume_during_the_first_ones_summary_is_refused(tmp_path) -> None:
-    out = tmp_path / "mc"
-    args = ["--samples", "20000", "--chunk-size", "1000", "--out", str(out), "--json"]
+def _stopped_in_its_summary(out: Path, args: list[str]) -> subprocess.Popen | None:
+    """A first ``flexsat campaign`` frozen (SIGSTOP) while it writes its summary figure, or None
+    where it got past the figure before the signal (then it is let finish)."""
     first = subprocess.Popen([*CAMPAIGN, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     figure = out / f".tmp-{first.pid}-histograms.png"
     deadline = time.monotonic() + 120
     while not figure.exists() and first.poll() is None and time.monotonic() < deadline:
         time.sleep(0.001)
-    # The first process is writing its summary figure. Freeze it there.
     first.send_signal(signal.SIGSTOP)
+    # Frozen inside the summary, under the folder's lock, only if its temporary figure is still
+    # there: on a loaded machine this process can be descheduled between its look and the
+    # signal while the first one renames the figure, releases the lock and prints its JSON (a
+    # clean-clone suite once saw the second resume succeed so).
+    if first.poll() is None and figure.exists():
+        return first
+    first.send_signal(signal.SIGCONT)
+    first.communicate(timeout=120)
+    return None
+
+
+def test_a_second_resume_during_the_first_ones_summary_is_refused(tmp_path) -> None:
+    for attempt in range(5):
+        out = tmp_path / f"mc-{attempt}"
+        args = ["--samples", "20000", "--chunk-size", "1000", "--out", str(out), "--json"]
+        first = _stopped_in_its_summary(out, args)
+        if first is not None:
+            break
+    else:
+        pytest.skip("the first process could not be stopped inside its summary in 5 attempts")
     try:
-        if first.poll() is not None:
-            pytest.skip("the first process finished before it could be stopped")
         second = subprocess.run(
             [*CAMPAIGN, *args, "--resume"], capture_output=True, text=True, timeout=120
         )
